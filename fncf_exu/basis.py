@@ -1,0 +1,21 @@
+"""Modal basis selection. The fixed basis keeps every mode active."""
+import numpy as np
+
+
+class FixedBasis:
+    """All modes active at every step."""
+    name = "fixed"
+    measure = "modal"
+
+    def __init__(self, n_modes):
+        self.n_modes = n_modes
+        self.active = np.arange(n_modes)
+        self.reactivations = 0
+        self.discarded_energy = 0.0
+
+    def initial_active(self):
+        return self.active
+
+    def select(self, t, mode_energy, active):
+        """Active modes for the next step given the per-mode energy of the current active set."""
+        return active

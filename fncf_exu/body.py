@@ -1,0 +1,282 @@
+"""The FNCF flexible body in its three forms (SPEC §2–3).
+
+Coordinates q = [t (d), ρ (r), δ (m), γ (m·r)], with γ_k = δ_k ρ enforced by bilinear constraints:
+
+========  ===  ===  =====================  ============  ==============
+form       d    r   ρ                      coordinates   constraints
+========  ===  ===  =====================  ============  ==============
+3d         3    9   vec(A), column-major   12 + 10 m     6 + 9 m
+planar     2    4   vec(A), column-major   6 + 5 m       3 + 4 m
+compact    2    2   [cos θ, sin θ]         4 + 3 m       1 + 2 m
+========  ===  ===  =====================  ============  ==============
+
+In every form A·X = G(X)·ρ with G linear in X, so the position field x_p = N_p q is linear in q and
+the mass matrix is constant. A body works on an *active* subset of its modes: every array it returns
+is already reduced to the active coordinates (index selection on precomputed matrices).
+"""
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from fncf_exu.errors import SettingsError
+
+FORMS = ("3d", "planar", "compact")
+
+
+@dataclass(frozen=True)
+class FormSpec:
+    """Dimensions of one FNCF form: space dim d, rotation coords r, A's column length, orthonormality pairs."""
+    name: str
+    d: int
+    r: int
+    column_length: int
+    orthonormal_pairs: tuple
+
+    def G(self, X):
+        """(..., d, r) matrices with A @ X == G(X) @ ρ, for X of shape (..., 2)."""
+        X = np.asarray(X, dtype=float)
+        out = np.zeros(X.shape[:-1] + (self.d, self.r))
+        x, y = X[..., 0], X[..., 1]
+        if self.name == "compact":
+            out[..., 0, 0], out[..., 0, 1] = x, -y
+            out[..., 1, 0], out[..., 1, 1] = y, x
+        else:  # kron(X^T, I_d) with X padded to d (z = 0 for the planar mesh)
+            for axis in range(self.d):
+                out[..., axis, axis] = x
+                out[..., axis, self.d + axis] = y
+        return out
+
+    def rho_of_angle(self, theta):
+        """ρ of a rotation by theta about z."""
+        c, s = np.cos(theta), np.sin(theta)
+        if self.name == "compact":
+            return np.array([c, s])
+        A = np.eye(self.d)
+        A[:2, :2] = [[c, -s], [s, c]]
+        return A.flatten(order="F")
+
+    def rotation(self, rho):
+        """A as a d×d matrix from ρ."""
+        if self.name == "compact":
+            c, s = rho
+            return np.array([[c, -s], [s, c]])
+        return np.asarray(rho).reshape(self.d, self.d, order="F")
+
+
+FORM_SPECS = {
+    "3d": FormSpec("3d", 3, 9, 3, ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))),
+    "planar": FormSpec("planar", 2, 4, 2, ((0, 0), (0, 1), (1, 1))),
+    "compact": FormSpec("compact", 2, 2, 2, ((0, 0),)),
+}
+
+
+def resolve_form(form, planar_scene=True):
+    """The cheapest form that is exact for the scene; ``auto`` → ``compact`` for a planar scene."""
+    if form == "auto":
+        return "compact" if planar_scene else "3d"
+    if form not in FORMS:
+        raise SettingsError(f"unknown FNCF form {form!r}; choose one of auto, {', '.join(FORMS)}")
+    if planar_scene is False and form != "3d":
+        raise SettingsError(f"form {form!r} is planar and cannot represent a non-planar scene; use '3d'")
+    return form
+
+
+class Layout:
+    """Index bookkeeping of one active mode set inside the full coordinate vector."""
+
+    def __init__(self, spec, n_modes, active_modes):
+        self.spec = spec
+        self.n_modes = n_modes
+        self.active_modes = np.asarray(active_modes, dtype=int)
+        d, r, m = spec.d, spec.r, n_modes
+        ma = self.active_modes.size
+        self.ma = ma
+        self.t = np.arange(d)
+        self.rho = d + np.arange(r)
+        self.delta_full = d + r + self.active_modes
+        self.gamma_full = (d + r + m + r * self.active_modes[:, None] + np.arange(r)).ravel()
+        self.full_index = np.concatenate([self.t, self.rho, self.delta_full, self.gamma_full])
+        # positions inside the reduced vector
+        self.nq = d + r + ma * (1 + r)
+        self.delta = d + r + np.arange(ma)
+        self.gamma = d + r + ma + np.arange(ma * r)
+        self.n_orth = len(spec.orthonormal_pairs)
+        self.n_bilinear = ma * r
+        self.nc = self.n_orth + self.n_bilinear   # body-internal constraints
+
+
+class FNCFBody:
+    """FNCF body of a :class:`~fncf_exu.fe.ModalModel` in one form.
+
+    All full-size matrices are built once here; :meth:`layout` and the ``*_reduced`` methods select.
+    """
+
+    def __init__(self, model, form="compact"):
+        if form not in FORM_SPECS:
+            raise SettingsError(f"unknown FNCF form {form!r}; choose one of {', '.join(FORMS)}")
+        self.model = model
+        self.form = form
+        self.spec = FORM_SPECS[form]
+        d, r, m, n = self.spec.d, self.spec.r, model.n_modes, model.n_nodes
+        self.d, self.r, self.m, self.n = d, r, m, n
+        self.nq_full = d + r + m * (1 + r)
+        self.omega = np.asarray(model.omega, dtype=float)
+        self._layouts = {}
+
+        # N_p blocks: B = [B_t, B_rho, 0, B_gamma] (d n × nq), built column-wise
+        modes = model.mode_vectors()                     # (m, n, 2)
+        G_X = self.spec.G(model.nodes)                    # (n, d, r)
+        G_phi = self.spec.G(modes)                        # (m, n, d, r)
+        B = np.zeros((n, d, self.nq_full))
+        B[:, :, :d] = np.eye(d)
+        B[:, :, d:d + r] = G_X
+        B[:, :, d + r + m:] = G_phi.transpose(1, 2, 0, 3).reshape(n, d, m * r)
+        self.B = B.reshape(n * d, self.nq_full)
+
+        M_scalar_nodes = _nodal_scalar_mass(model.mass)   # kron(M_s, I_2) == mass, SPEC §7
+        MB = np.empty_like(self.B).reshape(n, d, -1)
+        Bn = B
+        for axis in range(d):
+            MB[:, axis, :] = M_scalar_nodes @ Bn[:, axis, :]
+        self.mass_full = self.B.T @ MB.reshape(n * d, -1)
+        self.mass_full = 0.5 * (self.mass_full + self.mass_full.T)
+        self.stiffness_diag_full = np.zeros(self.nq_full)
+        self.stiffness_diag_full[d + r:d + r + m] = self.omega ** 2
+
+    # ---- active sets -------------------------------------------------------------------------
+    def layout(self, active_modes=None):
+        key = tuple(range(self.m)) if active_modes is None else tuple(int(k) for k in active_modes)
+        lay = self._layouts.get(key)
+        if lay is None:
+            lay = Layout(self.spec, self.m, key)
+            lay.mass = self.mass_full[np.ix_(lay.full_index, lay.full_index)]
+            lay.stiffness_diag = self.stiffness_diag_full[lay.full_index]
+            self._layouts[key] = lay
+        return lay
+
+    # ---- coordinates -------------------------------------------------------------------------
+    def initial_coordinates(self, lay, theta=0.0, delta=None):
+        """q with the frame at angle theta and modal amplitudes ``delta`` (active modes), consistent."""
+        q = np.zeros(lay.nq)
+        rho = self.spec.rho_of_angle(theta)
+        q[lay.rho] = rho
+        if delta is not None:
+            delta = np.asarray(delta, dtype=float)
+            q[lay.delta] = delta
+            q[lay.gamma] = np.outer(delta, rho).ravel()
+        return q
+
+    def split(self, lay, q):
+        """(t, ρ, δ, Γ) views; Γ has shape (m_active, r)."""
+        return q[lay.t], q[lay.rho], q[lay.delta], q[lay.gamma].reshape(lay.ma, self.r)
+
+    # ---- constraints -------------------------------------------------------------------------
+    def constraints(self, lay, q):
+        """Body-internal constraint values: orthonormality, then bilinear γ_k − δ_k ρ."""
+        _, rho, delta, Gam = self.split(lay, q)
+        cols = rho.reshape(-1, self.spec.column_length)
+        orth = np.array([cols[i] @ cols[j] - (i == j) for i, j in self.spec.orthonormal_pairs])
+        bil = Gam - np.outer(delta, rho)
+        return np.concatenate([orth, bil.ravel()])
+
+    def constraint_jacobian(self, lay, q):
+        """Dense C_q (nc × nq) of the body-internal constraints."""
+        _, rho, delta, _ = self.split(lay, q)
+        L = self.spec.column_length
+        cols = rho.reshape(-1, L)
+        Cq = np.zeros((lay.nc, lay.nq))
+        for row, (i, j) in enumerate(self.spec.orthonormal_pairs):
+            Cq[row, lay.rho[i * L:(i + 1) * L]] += cols[j]
+            Cq[row, lay.rho[j * L:(j + 1) * L]] += cols[i]
+        rows = lay.n_orth + np.arange(lay.n_bilinear)
+        Cq[rows, lay.gamma] = 1.0
+        Cq[rows, np.repeat(lay.delta, self.r)] = -np.tile(rho, lay.ma)
+        for a in range(self.r):
+            Cq[lay.n_orth + a + self.r * np.arange(lay.ma), lay.rho[a]] = -delta
+        return Cq
+
+    def constraint_jacobian_T_times(self, lay, q, lam):
+        """C_qᵀ λ without forming C_q (the residual's hot path)."""
+        _, rho, delta, _ = self.split(lay, q)
+        L = self.spec.column_length
+        out = np.zeros(lay.nq)
+        cols = rho.reshape(-1, L)
+        lam_orth = lam[:lay.n_orth]
+        Lam = lam[lay.n_orth:].reshape(lay.ma, self.r)
+        grad_rho = np.zeros_like(cols)
+        for lam_ij, (i, j) in zip(lam_orth, self.spec.orthonormal_pairs):
+            grad_rho[i] += lam_ij * cols[j]
+            grad_rho[j] += lam_ij * cols[i]
+        out[lay.rho] = grad_rho.ravel() - delta @ Lam
+        out[lay.delta] = -Lam @ rho
+        out[lay.gamma] = Lam.ravel()
+        return out
+
+    def constraint_hessian(self, lay, lam):
+        """∂(C_qᵀ λ)/∂q: constant in q, linear in λ (all constraints are quadratic or bilinear)."""
+        L = self.spec.column_length
+        H = np.zeros((lay.nq, lay.nq))
+        for lam_ij, (i, j) in zip(lam[:lay.n_orth], self.spec.orthonormal_pairs):
+            for a, b in ((i, j), (j, i)):
+                H[np.ix_(lay.rho[a * L:(a + 1) * L], lay.rho[b * L:(b + 1) * L])] += lam_ij * np.eye(L)
+        Lam = lam[lay.n_orth:].reshape(lay.ma, self.r)
+        H[np.ix_(lay.delta, lay.rho)] -= Lam
+        H[np.ix_(lay.rho, lay.delta)] -= Lam.T
+        return H
+
+    def constraint_velocity_term(self, lay, v):
+        """q̇ᵀ H_i q̇ for each body constraint (the acceleration-level term of c̈)."""
+        _, rho_d, delta_d, _ = self.split(lay, v)
+        cols = rho_d.reshape(-1, self.spec.column_length)
+        orth = np.array([2.0 * cols[i] @ cols[j] for i, j in self.spec.orthonormal_pairs])
+        return np.concatenate([orth, (-2.0 * np.outer(delta_d, rho_d)).ravel()])
+
+    # ---- loads -------------------------------------------------------------------------------
+    def global_load_vector(self, lay, nodes, forces):
+        """Q = Σ N_pᵀ f_p for global nodal forces (k, d); constant in q."""
+        rows = (np.asarray(nodes)[:, None] * self.d + np.arange(self.d)).ravel()
+        return self.B[np.ix_(rows, lay.full_index)].T @ np.asarray(forces, dtype=float).ravel()
+
+    def body_load_matrix(self, lay, nodes, forces_body):
+        """P with Q = P ρ for body-frame nodal forces f̄ (k, 2): f = A f̄ = G(f̄) ρ, so ∂Q/∂ρ = P."""
+        nodes = np.asarray(nodes)
+        fbar = np.asarray(forces_body, dtype=float)
+        rows = (nodes[:, None] * self.d + np.arange(self.d)).ravel()
+        Gf = self.spec.G(fbar).reshape(-1, self.r)       # (k d, r)
+        return self.B[np.ix_(rows, lay.full_index)].T @ Gf
+
+    # ---- energies and recovery ---------------------------------------------------------------
+    def coordinate_energy(self, lay, q, v):
+        """Seed eq. (3) element-wise on the flexible coordinates [δ; γ], summed per mode (1 + r entries)."""
+        flex = np.concatenate([lay.delta, lay.gamma])
+        Mf = lay.mass[np.ix_(flex, flex)]
+        vf, qf = v[flex], q[flex]
+        e = 0.5 * vf * (Mf @ vf) + 0.5 * qf * (lay.stiffness_diag[flex] * qf)
+        per_mode = e[:lay.ma] + e[lay.ma:].reshape(lay.ma, self.r).sum(axis=1)
+        return per_mode
+
+    def modal_energy(self, lay, q, v):
+        """Local modal energy ½ δ̇_k² + ½ ω_k² δ_k² per active mode."""
+        delta, delta_d = q[lay.delta], v[lay.delta]
+        return 0.5 * delta_d ** 2 + 0.5 * (self.omega[lay.active_modes] * delta) ** 2
+
+    def deflection(self, lay, q, node):
+        """Body-frame deflection (2,) of one node: Σ φ_pk δ_k."""
+        Phi = self.model.Phi
+        return Phi[2 * node:2 * node + 2, lay.active_modes] @ q[lay.delta]
+
+    def positions(self, lay, q):
+        """Deformed global node positions (n, d)."""
+        return (self.B[:, lay.full_index] @ q).reshape(self.n, self.d)
+
+    @cached_property
+    def mass_total(self):
+        return float(self.mass_full[0, 0])
+
+
+def _nodal_scalar_mass(mass2d):
+    """Scalar nodal mass M_s with mass == kron(M_s, I₂) (node-major xy)."""
+    M = mass2d.tocsr()
+    Ms = M[0::2, 0::2]
+    return Ms.tocsr()

@@ -1,0 +1,30 @@
+"""The rotor scenarios of SPEC §1 as ready-made systems."""
+from fncf_exu import system as fs
+from fncf_exu.loads import RotorDrive, rotor_cyclic_loads
+from fncf_exu.mesh import PROBE_NODE, RotorGeometry, rotor_mesh
+
+
+def rotor_cyclic_system(model, form="auto", geometry=None, drive=None, loads=None, probe_node=PROBE_NODE):
+    """mbs for rotor-cyclic: the rotor pinned at its reference point, driven, four cyclic paddle loads.
+
+    ``model`` must be a modal model of the rotor mesh of ``geometry`` (the default rotor by default).
+    """
+    geometry = geometry or RotorGeometry()
+    drive = drive or RotorDrive()
+    if loads is None:
+        loads = rotor_cyclic_loads(_mesh_of(model), geometry)
+    mbs = fs.MainSystem()
+    body = mbs.AddObject(fs.ObjectFNCF(model, form))
+    mbs.AddConstraint(fs.PinnedReference(body))
+    mbs.AddConstraint(fs.PrescribedRotation(drive, body))
+    for load in loads:
+        mbs.AddLoad(fs.LoadBodyNodal(load, body))
+    mbs.AddSensor(fs.SensorNodeDeflection(probe_node, body))
+    mbs.Assemble()
+    mbs.drive_function, mbs.load_list, mbs.probe_node = drive, loads, probe_node
+    return mbs
+
+
+def _mesh_of(model):
+    from fncf_exu.mesh import TriMesh
+    return TriMesh(model.nodes, model.triangles)

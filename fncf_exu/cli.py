@@ -1,0 +1,74 @@
+"""``fncf-exu`` command line: ``run`` a scenario, or compute and look at the ``modes``."""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from fncf_exu.errors import FncfError
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="fncf-exu", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png")
+    run.add_argument("scenario", choices=["rotor-cyclic"])
+    run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"])
+    run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"])
+    run.add_argument("--modes", type=int, default=50)
+    run.add_argument("--basis", default="fixed", choices=["fixed"])
+    run.add_argument("--dt", type=float, default=1e-4)
+    run.add_argument("--t-end", type=float, default=1.0)
+    run.add_argument("--spectral-radius", type=float, default=0.9)
+    run.add_argument("--out", default="out/rotor-cyclic")
+    run.add_argument("--quiet", action="store_true", help="no progress line")
+
+    modes = sub.add_parser("modes", help="compute the free-free modes; write modes.npz and modes.png")
+    modes.add_argument("--modes", type=int, default=50)
+    modes.add_argument("--mesh", default=None, help="a meshio-readable 2D triangle mesh (default: the rotor)")
+    modes.add_argument("--out", default="out/modes")
+    return p
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _run(args)
+        return _modes(args)
+    except FncfError as err:
+        print(f"fncf-exu: error: {type(err).__name__}: {err}", file=sys.stderr)
+        return 2
+
+
+def _run(args):
+    from fncf_exu.run import RunOptions, run
+    options = RunOptions(scenario=args.scenario, solver=args.solver, form=args.form, modes=args.modes,
+                         basis=args.basis, dt=args.dt, t_end=args.t_end,
+                         spectral_radius=args.spectral_radius, progress=not args.quiet)
+    _, summary = run(options, args.out)
+    keys = ("solver", "form", "modes", "steps", "wall_time_s", "max_constraint_residual", "probe_deflection_max")
+    print(json.dumps({k: summary[k] for k in keys}))
+    print(f"wrote {Path(args.out) / 'result.npz'}, summary.json, deflection.png")
+    return 0
+
+
+def _modes(args):
+    from fncf_exu.fe import free_free_modes, rotor_modal_model, save_modes_npz
+    from fncf_exu.mesh import read_mesh
+    from fncf_exu.plots import plot_modes
+    model = rotor_modal_model(args.modes) if args.mesh is None else free_free_modes(read_mesh(args.mesh),
+                                                                                     n_modes=args.modes)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    save_modes_npz(model, out / "modes.npz")
+    plot_modes(model, out / "modes.png")
+    freqs = ", ".join(f"{f:.1f}" for f in model.frequencies_hz[:6])
+    print(f"{model.n_nodes} nodes, {model.triangles.shape[0]} triangles, {model.n_modes} modes; "
+          f"first frequencies [Hz]: {freqs}; mode {model.n_modes}: {model.frequencies_hz[-1]:.1f} Hz")
+    print(f"wrote {out / 'modes.npz'} and {out / 'modes.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,229 @@
+"""Index-3 generalized-α for M q̈ + f_int(q, λ, t) = 0, c(q, t) = 0 (SPEC §5).
+
+The physics enters as a *problem* object (see :class:`fncf_exu.system.AssembledProblem`):
+
+- ``mass``: constant (nq × nq) matrix, may be singular;
+- ``residual(t, q, a, lam)``: M a + K q + C_qᵀ λ − Q(q, t);
+- ``constraints(t, q)``: c(q, t);
+- ``jacobians(t, q, lam)``: (K_t, C_q) with K_t = ∂(K q + C_qᵀ λ − Q)/∂q;
+- ``acceleration_constraint_term(t, q, v)``: c̈ − C_q q̈;
+- ``frame_angle(q)`` and ``rotate(x, phi)``: the equations are invariant under a rotation of the
+  frame about z, so a factorisation made at one frame angle serves any other after rotating
+  the right-hand side (stacked [q; λ]) into its frame;
+- ``key``: hashable identity of the equations' structure (active set), for the factorisation cache.
+
+State is a small dataclass; the stepper returns a new one.
+"""
+from collections import OrderedDict
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import scipy.linalg as la
+
+from fncf_exu.errors import SettingsError, SolverDivergenceError
+
+
+@dataclass(frozen=True)
+class State:
+    t: float
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray        # q̈
+    acc: np.ndarray      # generalized-α auxiliary acceleration
+    lam: np.ndarray
+
+
+@dataclass
+class NewtonSettings:
+    relativeTolerance: float = 1e-10
+    absoluteTolerance: float = 1e-15   # on position-level increments; flexible amplitudes are ~1e-4
+    maxIterations: int = 25
+    useModifiedNewton: bool = True
+    modifiedNewtonContractivity: float = 0.3   # refresh the Jacobian when an iteration contracts less
+
+    def validate(self):
+        for name in ("relativeTolerance", "absoluteTolerance", "modifiedNewtonContractivity"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise SettingsError(f"newton.{name} must be finite and > 0, got {value!r}")
+        if int(self.maxIterations) < 1:
+            raise SettingsError(f"newton.maxIterations must be >= 1, got {self.maxIterations!r}")
+
+
+@dataclass
+class GeneralizedAlphaSettings:
+    spectralRadius: float = 0.9
+    computeInitialAccelerations: bool = True
+
+    def coefficients(self):
+        rho = self.spectralRadius
+        if not (np.isfinite(rho) and 0.0 <= rho <= 1.0):
+            raise SettingsError(f"generalizedAlpha.spectralRadius must lie in [0, 1], got {rho!r}")
+        # Chung–Hulbert in the Arnold–Brüls form
+        alpha_m = (2 * rho - 1) / (rho + 1)
+        alpha_f = rho / (rho + 1)
+        gamma = 0.5 + alpha_f - alpha_m
+        beta = 0.25 * (gamma + 0.5) ** 2
+        return alpha_m, alpha_f, gamma, beta
+
+
+@dataclass
+class SolverStatistics:
+    steps: int = 0
+    newton_iterations: int = 0
+    jacobian_updates: int = 0
+    factorizations: int = 0
+    cache_hits: int = 0
+
+
+class FactorizationCache:
+    """Bounded LRU of LU factors, one per (problem key, h)."""
+
+    def __init__(self, max_entries=16):
+        self.max_entries = max_entries
+        self._entries = OrderedDict()
+
+    def get(self, key):
+        entry = self._entries.get(key)
+        if entry is not None:
+            self._entries.move_to_end(key)
+        return entry
+
+    def put(self, key, value):
+        self._entries[key] = value
+        self._entries.move_to_end(key)
+        while len(self._entries) > self.max_entries:
+            self._entries.popitem(last=False)
+
+    def __len__(self):
+        return len(self._entries)
+
+
+class GeneralizedAlpha:
+    """Index-3 generalized-α with (modified) Newton on (q̈, λ).
+
+    The constraint rows are multiplied by β' = (1−α_m)/(β h² (1−α_f)) in the residual and the
+    Jacobian alike, which makes every block of the iteration matrix O(1) in h.
+    """
+
+    def __init__(self, alpha_settings=None, newton=None, cache_entries=16):
+        self.alpha_settings = alpha_settings or GeneralizedAlphaSettings()
+        self.newton = newton or NewtonSettings()
+        self.newton.validate()
+        self.alpha_m, self.alpha_f, self.gamma, self.beta = self.alpha_settings.coefficients()
+        self.cache = FactorizationCache(cache_entries)
+        self.stats = SolverStatistics()
+
+    # ---- initial state -----------------------------------------------------------------------
+    def initial_state(self, problem, t, q, v):
+        nc = problem.nc
+        lam = np.zeros(nc)
+        a = np.zeros_like(q)
+        if self.alpha_settings.computeInitialAccelerations:
+            Kt, Cq = problem.jacobians(t, q, lam)
+            rhs_q = -problem.residual(t, q, np.zeros_like(q), lam)   # Q − K q at λ = 0
+            rhs_c = -problem.acceleration_constraint_term(t, q, v)
+            A = np.block([[problem.mass, Cq.T], [Cq, np.zeros((nc, nc))]])
+            sol = la.solve(A, np.concatenate([rhs_q, rhs_c]))
+            a, lam = sol[:q.size], sol[q.size:]
+            if not np.all(np.isfinite(sol)):
+                raise SolverDivergenceError(f"initial accelerations are not finite at t={t!r}", step=0, time=t)
+        return State(t, q.copy(), v.copy(), a, a.copy(), lam)
+
+    # ---- one step ----------------------------------------------------------------------------
+    def step(self, problem, state, h, step_index=None, t1=None):
+        """One step to ``t1`` (default state.t + h; pass it to avoid summing round-off)."""
+        am, af, gm, bt = self.alpha_m, self.alpha_f, self.gamma, self.beta
+        t1 = state.t + h if t1 is None else t1
+        beta_p = (1 - am) / (bt * h * h * (1 - af))        # ∂a/∂q along the step
+        gamma_p = gm / (bt * h)                             # ∂v/∂q
+        acc_base = (af * state.a - am * state.acc) / (1 - am)
+        q_base = state.q + h * state.v + h * h * (0.5 - bt) * state.acc
+        v_base = state.v + h * (1 - gm) * state.acc
+        c_acc = (1 - af) / (1 - am)
+
+        a = state.a.copy()
+        lam = state.lam.copy()
+        nq = a.size
+
+        def unpack(a):
+            acc = acc_base + c_acc * a
+            return q_base + h * h * bt * acc, v_base + h * gm * acc, acc
+
+        q, v, acc = unpack(a)
+        key = (problem.key, h)
+        cached = self.cache.get(key) if self.newton.useModifiedNewton else None
+        lu = None
+        if cached is not None:
+            lu, frame_angle = cached
+            self.stats.cache_hits += 1
+        fresh = False
+        err_prev = np.inf
+        norms = []
+        for iteration in range(1, self.newton.maxIterations + 1):
+            r = problem.residual(t1, q, a, lam)
+            g = problem.constraints(t1, q)
+            rhs = -np.concatenate([r, beta_p * g])
+            if not np.all(np.isfinite(rhs)):
+                raise self._diverged("residual is not finite", step_index, t1, norms, problem)
+            if lu is None:
+                Kt, Cq = problem.jacobians(t1, q, lam)
+                self.stats.jacobian_updates += 1
+                nc = Cq.shape[0]
+                J = np.empty((nq + nc, nq + nc))
+                J[:nq, :nq] = problem.mass + Kt / beta_p
+                J[:nq, nq:] = Cq.T
+                J[nq:, :nq] = Cq
+                J[nq:, nq:] = 0.0
+                lu = la.lu_factor(J, check_finite=False)
+                frame_angle = problem.frame_angle(q)
+                self.stats.factorizations += 1
+                if self.newton.useModifiedNewton:
+                    self.cache.put(key, (lu, frame_angle))
+                fresh = True
+            # the equations are equivariant under a rotation of the frame: J(θ) = T J(θ₀) Tᵀ
+            phi = problem.frame_angle(q) - frame_angle
+            dx = problem.rotate(la.lu_solve(lu, problem.rotate(rhs, -phi), check_finite=False), phi)
+            da, dlam = dx[:nq], dx[nq:]
+            a = a + da
+            lam = lam + dlam
+            q, v, acc = unpack(a)
+            err = self._increment_error(da / beta_p, q, problem.n_rigid)
+            norms.append((float(np.max(np.abs(r))), float(np.max(np.abs(g))), float(err)))
+            self.stats.newton_iterations += 1
+            if not np.isfinite(err):
+                raise self._diverged("Newton increment is not finite", step_index, t1, norms, problem)
+            if err <= 1.0:
+                break
+            contraction = err / err_prev
+            err_prev = err
+            if not self.newton.useModifiedNewton:
+                lu = None
+            elif contraction > self.newton.modifiedNewtonContractivity:
+                if not fresh:
+                    lu, err_prev = None, np.inf    # stale Jacobian: refresh at the current iterate
+                elif contraction > 1.0 and err > 1.0 / self.newton.relativeTolerance:
+                    raise self._diverged("Newton iteration diverges with a fresh Jacobian",
+                                         step_index, t1, norms, problem)
+        else:
+            raise self._diverged(f"Newton did not converge in {self.newton.maxIterations} iterations",
+                                 step_index, t1, norms, problem)
+        self.stats.steps += 1
+        return State(t1, q, v, a, acc, lam)
+
+    def _increment_error(self, dq, q, n_rigid):
+        """Position-level increment per group (rigid frame, flexible) against rtol·|q| + atol; ≤ 1 is converged."""
+        rtol, atol = self.newton.relativeTolerance, self.newton.absoluteTolerance
+        rigid = np.max(np.abs(dq[:n_rigid])) / (rtol * np.max(np.abs(q[:n_rigid])) + atol)
+        if dq.size == n_rigid:
+            return rigid
+        return max(rigid, np.max(np.abs(dq[n_rigid:])) / (rtol * np.max(np.abs(q[n_rigid:])) + atol))
+
+    def _diverged(self, what, step_index, t, norms, problem):
+        active = getattr(problem, "active_modes", None)
+        last = norms[-1] if norms else (np.nan, np.nan, np.nan)
+        msg = (f"{what} at step {step_index}, t={t:.6g} s: |residual|={last[0]:.3e}, "
+               f"|constraints|={last[1]:.3e}, |increment|={last[2]:.3e}"
+               + (f", active modes={list(active)}" if active is not None else ""))
+        return SolverDivergenceError(msg, step=step_index, time=t, residual_norms=norms,
+                                     active_modes=None if active is None else list(active))

@@ -1,0 +1,66 @@
+"""Figures of the FE model (matplotlib, Agg backend)."""
+import numpy as np
+
+
+def plot_modes(model, path, n_show=6, scale=0.08):
+    """First ``n_show`` mode shapes on the deformed mesh, frequency in each title.
+
+    Each mode is scaled so its largest nodal displacement is ``scale`` times the
+    body's size. Writes a PNG to ``path`` and returns the path.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.tri import Triangulation
+
+    n_show = int(min(n_show, model.n_modes))
+    if n_show < 1:
+        raise ValueError(f"n_show must be >= 1, got {n_show}")
+    nodes, tri = model.nodes, model.triangles
+    size = float(np.linalg.norm(np.ptp(nodes, axis=0)))
+    modes = model.mode_vectors()
+    n_cols = min(3, n_show)
+    n_rows = int(np.ceil(n_show / n_cols))
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(4.2 * n_cols, 4.2 * n_rows),
+                             squeeze=False)
+    for k, ax in enumerate(axes.ravel()):
+        if k >= n_show:
+            ax.set_axis_off()
+            continue
+        u = modes[k]
+        mag = np.linalg.norm(u, axis=1)
+        deformed = nodes + (scale * size / max(mag.max(), 1e-300)) * u
+        ax.triplot(Triangulation(nodes[:, 0], nodes[:, 1], tri), color="0.85", lw=0.3)
+        shaded = Triangulation(deformed[:, 0], deformed[:, 1], tri)
+        ax.tripcolor(shaded, mag / max(mag.max(), 1e-300), shading="gouraud", cmap="viridis")
+        ax.triplot(shaded, color="k", lw=0.2)
+        ax.set_title(f"mode {k + 1}: {model.frequencies_hz[k]:.1f} Hz")
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_deflection(t, deflection, path, title="", labels=("x", "y")):
+    """Body-frame probe deflection over time, in mm, as a PNG."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    deflection = np.asarray(deflection)
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for k, label in enumerate(labels):
+        ax.plot(t, 1e3 * deflection[:, k], lw=0.8, label=f"δ_{label} (body frame)")
+    ax.plot(t, 1e3 * np.linalg.norm(deflection, axis=1), lw=0.8, color="k", alpha=0.5, label="|δ|")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("probe deflection [mm]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

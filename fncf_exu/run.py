@@ -1,0 +1,156 @@
+"""Run a scenario with one solver and write ``result.npz``, ``summary.json`` and plots to a folder."""
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
+
+SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
+SCENARIOS = ("rotor-cyclic",)
+
+
+@dataclass
+class RunOptions:
+    scenario: str = "rotor-cyclic"
+    solver: str = "fncf"
+    form: str = "auto"
+    modes: int = 50
+    basis: str = "fixed"
+    dt: float = 1e-4
+    t_end: float = 1.0
+    spectral_radius: float = 0.9
+    mesh: str = None            # a meshio file instead of the default rotor (modes command only)
+    progress: bool = True
+
+    def validate(self):
+        if self.scenario not in SCENARIOS:
+            raise SettingsError(f"unknown scenario {self.scenario!r}; choose one of {', '.join(SCENARIOS)}")
+        if self.solver not in SOLVERS:
+            raise SettingsError(f"unknown solver {self.solver!r}; choose one of {', '.join(SOLVERS)}")
+        if self.basis != "fixed":
+            raise SettingsError(f"unknown basis {self.basis!r}; this version offers 'fixed'")
+        if self.solver == "exudyn-ffrf" and self.form not in ("auto",):
+            raise SettingsError(f"--form {self.form!r} does not apply to exudyn-ffrf (it has no FNCF form)")
+
+
+def versions():
+    import importlib.metadata as md
+    out = {}
+    for name in ("fncf-exu", "numpy", "scipy", "scikit-fem", "exudyn", "pymunk", "rerun-sdk", "matplotlib"):
+        try:
+            out[name] = md.version(name)
+        except md.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def run(options, out_dir=None):
+    """Run one case; returns (arrays, summary). Writes outputs when ``out_dir`` is given.
+
+    A solver failure still writes the steps completed before it, then re-raises.
+    """
+    from fncf_exu.fe import rotor_modal_model
+    from fncf_exu.mesh import PROBE_NODE
+
+    options.validate()
+    setup_start = time.perf_counter()
+    model = rotor_modal_model(options.modes)
+    setup_modes = time.perf_counter() - setup_start
+    settings_start = time.perf_counter()
+    from fncf_exu.cases import rotor_cyclic_system
+    from fncf_exu.system import SolveDynamic, print_progress, time_step_settings
+
+    settings = time_step_settings(options.dt, options.t_end)
+    settings.timeIntegration.generalizedAlpha.spectralRadius = options.spectral_radius
+    mbs = rotor_cyclic_system(model, options.form)
+    form = mbs.form if options.solver != "exudyn-ffrf" else "ffrf"
+    progress = print_progress if options.progress else None
+    error = None
+    if options.solver == "fncf":
+        setup_time = setup_modes + time.perf_counter() - settings_start
+        try:
+            result = SolveDynamic(mbs, settings, progress=progress)
+        except (SolverDivergenceError, LoadError) as err:
+            result, error = err.partial_result, err
+        arrays = _fncf_arrays(result)
+        info = result.info
+    elif options.solver == "exudyn-fncf":
+        from fncf_exu.exudyn_bridge import run_exudyn_fncf
+        out = run_exudyn_fncf(mbs, settings)
+        setup_time = setup_modes + out["setup_time_s"]
+        arrays, info = _exudyn_arrays(out, model), out
+    else:
+        from fncf_exu.exudyn_bridge import run_exudyn_ffrf
+        out = run_exudyn_ffrf(model, mbs.drive_function, mbs.load_list, PROBE_NODE, options.dt, options.t_end,
+                              spectral_radius=options.spectral_radius)
+        setup_time = setup_modes + out["setup_time_s"]
+        arrays, info = _exudyn_arrays(out, model), out
+
+    summary = {
+        "scenario": options.scenario, "solver": options.solver, "form": form, "basis": options.basis,
+        "modes": options.modes, "dt": options.dt, "t_end": options.t_end, "steps": int(arrays["t"].size),
+        "mesh_nodes": int(model.n_nodes), "mesh_triangles": int(model.triangles.shape[0]),
+        "wall_time_s": float(info["wall_time_s"]), "setup_time_s": float(setup_time),
+        "newton_iterations": int(info.get("newton_iterations") or 0),
+        "factorizations": int(info.get("factorizations") or 0),
+        "max_constraint_residual": _nanmax(arrays["constraint_residual"]),
+        "mean_active_modes": float(np.mean(arrays["n_active"])) if arrays["t"].size else 0.0,
+        "probe_node": PROBE_NODE,
+        "probe_deflection_max": float(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1)))
+        if arrays["t"].size else 0.0,
+        "spectral_radius": options.spectral_radius,
+        "frequencies_hz_first": [float(f) for f in model.frequencies_hz[:3]],
+        "completed": error is None,
+        "versions": versions(),
+    }
+    if error is not None:
+        summary["error"] = str(error)
+    if out_dir is not None:
+        write_outputs(out_dir, arrays, summary)
+    if error is not None:
+        raise error
+    return arrays, summary
+
+
+def _nanmax(x):
+    x = np.asarray(x, dtype=float)
+    return float(np.nanmax(x)) if x.size and np.any(np.isfinite(x)) else None
+
+
+def _fncf_arrays(result):
+    a = result.arrays()
+    return {"t": a["t"], "probe_deflection": a["sensor_values"][:, 0, :], "n_active": a["n_active"],
+            "active_modes": a["active_modes"], "mode_energy": a["mode_energy"],
+            "flexible_energy": a["flexible_energy"], "constraint_residual": a["constraint_residual"]}
+
+
+def _exudyn_arrays(out, model):
+    n, m = out["t"].size, model.n_modes
+    energy = out.get("mode_energy")
+    if energy is None:
+        energy = np.full((n, m), np.nan)
+    return {"t": out["t"], "probe_deflection": out["probe_deflection"], "n_active": np.full(n, m),
+            "active_modes": np.ones((n, m), dtype=bool), "mode_energy": energy,
+            "flexible_energy": energy.sum(axis=1),
+            "constraint_residual": out.get("constraint_residual", np.full(n, np.nan))}
+
+
+def write_outputs(out_dir, arrays, summary):
+    from fncf_exu.plots import plot_deflection
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out / "result.npz", **arrays)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    if arrays["t"].size:
+        plot_deflection(arrays["t"], arrays["probe_deflection"], out / "deflection.png",
+                        title=f"{summary['scenario']} · {summary['solver']} ({summary['form']}, "
+                              f"{summary['modes']} modes) · node {summary['probe_node']}")
+
+
+def relative_rms(deflection, reference):
+    """‖δ − δ_ref‖_rms / max‖δ_ref‖ over time (vector norm per sample), the comparison measure."""
+    diff = np.linalg.norm(np.asarray(deflection) - np.asarray(reference), axis=1)
+    return float(np.sqrt(np.mean(diff ** 2)) / np.max(np.linalg.norm(reference, axis=1)))

@@ -1,0 +1,404 @@
+"""An Exudyn-style system for FNCF bodies: ``mbs``, objects, constraints, loads, sensors, ``SolveDynamic``.
+
+>>> import fncf_exu as fx
+>>> settings = fx.SimulationSettings()
+>>> settings.timeIntegration.numberOfSteps = 100
+>>> settings.timeIntegration.endTime = 0.01
+>>> settings.timeIntegration.generalizedAlpha.spectralRadius
+0.9
+>>> settings.timeIntegration.stepSize
+0.0001
+"""
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fncf_exu.basis import FixedBasis
+from fncf_exu.body import FNCFBody, resolve_form
+from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
+from fncf_exu.integrator import GeneralizedAlpha, GeneralizedAlphaSettings, NewtonSettings, State
+
+
+# ---- settings, in Exudyn's vocabulary -----------------------------------------------------------
+@dataclass
+class TimeIntegrationSettings:
+    numberOfSteps: int = 10000
+    endTime: float = 1.0
+    startTime: float = 0.0
+    verboseMode: int = 0
+    generalizedAlpha: GeneralizedAlphaSettings = field(default_factory=GeneralizedAlphaSettings)
+    newton: NewtonSettings = field(default_factory=NewtonSettings)
+
+    @property
+    def stepSize(self):
+        return (self.endTime - self.startTime) / self.numberOfSteps
+
+    def validate(self):
+        n, t0, t1 = self.numberOfSteps, self.startTime, self.endTime
+        if not (isinstance(n, (int, np.integer)) and n >= 1):
+            raise SettingsError(f"timeIntegration.numberOfSteps must be an integer >= 1, got {n!r}")
+        if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
+            raise SettingsError(f"timeIntegration.endTime must be finite and > startTime={t0!r}, got {t1!r}")
+        self.newton.validate()
+        self.generalizedAlpha.coefficients()
+
+
+@dataclass
+class SimulationSettings:
+    timeIntegration: TimeIntegrationSettings = field(default_factory=TimeIntegrationSettings)
+    factorizationCacheSize: int = 16
+
+
+def time_step_settings(dt, t_end, t_start=0.0):
+    """Settings for a step size ``dt``; the step count must divide the interval (no silent rounding)."""
+    if not (np.isfinite(dt) and dt > 0):
+        raise SettingsError(f"time step dt must be finite and > 0, got {dt!r}")
+    if not (np.isfinite(t_end) and t_end > t_start):
+        raise SettingsError(f"t_end must be finite and > {t_start!r}, got {t_end!r}")
+    steps = (t_end - t_start) / dt
+    n = int(round(steps))
+    if n < 1 or abs(steps - n) > 1e-9 * max(1.0, steps):
+        raise SettingsError(f"t_end - t_start = {t_end - t_start!r} is not a whole number of steps dt={dt!r}")
+    settings = SimulationSettings()
+    settings.timeIntegration.numberOfSteps = n
+    settings.timeIntegration.endTime = t_end
+    settings.timeIntegration.startTime = t_start
+    return settings
+
+
+# ---- items of a system --------------------------------------------------------------------------
+@dataclass(eq=False)
+class ObjectFNCF:
+    """An FNCF flexible body of ``model`` in ``form`` (auto | 3d | planar | compact)."""
+    model: object
+    form: str = "auto"
+    initialModalCoordinates: np.ndarray = None      # δ(0), all modes
+    initialModalVelocities: np.ndarray = None       # δ̇(0)
+
+
+@dataclass(eq=False)
+class PinnedReference:
+    """Fixes the body's reference point (the mesh origin): q_t = 0."""
+    body: int = 0
+
+
+@dataclass(eq=False)
+class PrescribedRotation:
+    """Prescribes the frame angle θ(t) about z with one scalar constraint ρ₁cos θ − ρ₀ sin θ = 0.
+
+    ``drive`` offers angle(t), angular_velocity(t), angular_acceleration(t).
+    """
+    drive: object
+    body: int = 0
+
+
+@dataclass(eq=False)
+class LoadBodyNodal:
+    """A body-frame :class:`~fncf_exu.loads.NodalLoad`."""
+    load: object
+    body: int = 0
+
+
+@dataclass(eq=False)
+class SensorNodeDeflection:
+    """Body-frame deflection (2,) of a mesh node."""
+    node: int
+    body: int = 0
+
+
+class MainSystem:
+    """Holds one FNCF body with its constraints, loads and sensors (``mbs`` in Exudyn's words)."""
+
+    def __init__(self):
+        self.objects, self.constraints, self.loads, self.sensors = [], [], [], []
+        self.body = None
+        self.form = None
+
+    def AddObject(self, item):
+        if not isinstance(item, ObjectFNCF):
+            raise SettingsError(f"AddObject expects ObjectFNCF, got {type(item).__name__}")
+        if self.objects:
+            raise SettingsError("this system holds one FNCF body; a second body is not supported yet")
+        self.objects.append(item)
+        return len(self.objects) - 1
+
+    def AddConstraint(self, item):
+        self.constraints.append(item)
+        return len(self.constraints) - 1
+
+    def AddLoad(self, item):
+        nodes = item.load.nodes
+        n = self.objects[item.body].model.n_nodes
+        if nodes.min() < 0 or nodes.max() >= n:
+            raise LoadError(f"load refers to node {int(nodes.max() if nodes.max() >= n else nodes.min())}, "
+                            f"the mesh has nodes 0..{n - 1}")
+        self.loads.append(item)
+        return len(self.loads) - 1
+
+    def AddSensor(self, item):
+        n = self.objects[item.body].model.n_nodes
+        if not 0 <= item.node < n:
+            raise SettingsError(f"sensor node {item.node!r} is not in the mesh (0..{n - 1})")
+        self.sensors.append(item)
+        return len(self.sensors) - 1
+
+    def Assemble(self):
+        if not self.objects:
+            raise SettingsError("the system has no body; call mbs.AddObject(ObjectFNCF(...)) first")
+        obj = self.objects[0]
+        self.form = resolve_form(obj.form, planar_scene=True)   # every item here lies in the xy plane
+        self.body = FNCFBody(obj.model, self.form)
+        self.pinned = any(isinstance(c, PinnedReference) for c in self.constraints)
+        drives = [c for c in self.constraints if isinstance(c, PrescribedRotation)]
+        if len(drives) > 1:
+            raise SettingsError("only one PrescribedRotation per body")
+        self.drive = drives[0].drive if drives else None
+        return self
+
+    def problem(self, active_modes):
+        return AssembledProblem(self, self.body.layout(active_modes))
+
+
+class AssembledProblem:
+    """Equations of one system on one active mode set, in the integrator's protocol."""
+
+    def __init__(self, mbs, lay):
+        self.mbs, self.body, self.lay = mbs, mbs.body, lay
+        self.key = (id(mbs), tuple(lay.active_modes))
+        self.active_modes = lay.active_modes
+        self.n_rigid = self.body.d + self.body.r
+        self.mass = lay.mass
+        self.kdiag = lay.stiffness_diag
+        d = self.body.d
+        self.n_pin = d if mbs.pinned else 0
+        self.n_drive = 1 if mbs.drive is not None else 0
+        self.nc = lay.nc + self.n_pin + self.n_drive
+        cache = getattr(lay, "load_patterns", {})
+        key = id(mbs)
+        if key not in cache:
+            cache[key] = np.array([self.body.body_load_matrix(lay, item.load.nodes,
+                                                              item.load.weights[:, None] * item.load.direction)
+                                   for item in mbs.loads]).reshape(len(mbs.loads), lay.nq, self.body.r)
+            lay.load_patterns = cache
+        self.load_patterns = cache[key]
+        self._load_t = None
+        self._rotating_pairs()
+
+    def _rotating_pairs(self):
+        """Index pairs (x, y) of the stacked [q; λ] that turn with the frame: t, columns of A, γ_k, their multipliers."""
+        lay, d = self.lay, self.body.d
+        L = self.body.spec.column_length
+        xs = [lay.t[0]] + list(lay.rho[0::L]) + list(lay.gamma[0::L])
+        nq = lay.nq
+        bil = nq + lay.n_orth + np.arange(lay.n_bilinear)
+        xs += list(bil[0::L])
+        if self.n_pin:
+            xs.append(nq + lay.nc)
+        self._px = np.array(xs, dtype=int)
+        self._py = self._px + 1
+
+    def frame_angle(self, q):
+        rho = q[self.lay.rho]
+        return float(np.arctan2(rho[1], rho[0]))
+
+    def rotate(self, x, phi):
+        if phi == 0.0:
+            return x
+        c, s = np.cos(phi), np.sin(phi)
+        out = x.copy()
+        xa, ya = x[self._px], x[self._py]
+        out[self._px] = c * xa - s * ya
+        out[self._py] = s * xa + c * ya
+        return out
+
+    def load_matrix(self, t):
+        """P(t) with Q = P ρ (body-frame loads)."""
+        if self._load_t != t:
+            values = np.array([item.load.value(t) for item in self.mbs.loads])
+            self._P = np.tensordot(values, self.load_patterns, axes=1) if values.size else \
+                np.zeros((self.lay.nq, self.body.r))
+            self._load_t = t
+        return self._P
+
+    def residual(self, t, q, a, lam):
+        lay = self.lay
+        r = self.mass @ a + self.kdiag * q - self.load_matrix(t) @ q[lay.rho]
+        r += self.body.constraint_jacobian_T_times(lay, q, lam[:lay.nc])
+        k = lay.nc
+        if self.n_pin:
+            r[lay.t] += lam[k:k + self.n_pin]
+            k += self.n_pin
+        if self.n_drive:
+            th = self.mbs.drive.angle(t)
+            r[lay.rho[0]] -= np.sin(th) * lam[k]
+            r[lay.rho[1]] += np.cos(th) * lam[k]
+        return r
+
+    def constraints(self, t, q):
+        lay = self.lay
+        parts = [self.body.constraints(lay, q)]
+        if self.n_pin:
+            parts.append(q[lay.t])
+        if self.n_drive:
+            th = self.mbs.drive.angle(t)
+            rho = q[lay.rho]
+            parts.append([rho[1] * np.cos(th) - rho[0] * np.sin(th)])
+        return np.concatenate(parts)
+
+    def jacobians(self, t, q, lam):
+        lay = self.lay
+        Kt = self.body.constraint_hessian(lay, lam[:lay.nc])
+        Kt[np.diag_indices(lay.nq)] += self.kdiag
+        Kt[:, lay.rho] -= self.load_matrix(t)
+        rows = [self.body.constraint_jacobian(lay, q)]
+        if self.n_pin:
+            pin = np.zeros((self.n_pin, lay.nq))
+            pin[np.arange(self.n_pin), lay.t] = 1.0
+            rows.append(pin)
+        if self.n_drive:
+            th = self.mbs.drive.angle(t)
+            row = np.zeros((1, lay.nq))
+            row[0, lay.rho[0]], row[0, lay.rho[1]] = -np.sin(th), np.cos(th)
+            rows.append(row)
+        return Kt, np.vstack(rows)
+
+    def acceleration_constraint_term(self, t, q, v):
+        lay = self.lay
+        parts = [self.body.constraint_velocity_term(lay, v)]
+        if self.n_pin:
+            parts.append(np.zeros(self.n_pin))
+        if self.n_drive:
+            drive = self.mbs.drive
+            th, w, dw = drive.angle(t), drive.angular_velocity(t), drive.angular_acceleration(t)
+            c, s = np.cos(th), np.sin(th)
+            rho, rho_d = q[lay.rho], v[lay.rho]
+            parts.append([-2 * w * (rho_d[1] * s + rho_d[0] * c) - dw * (rho[1] * s + rho[0] * c)
+                          - w * w * (rho[1] * c - rho[0] * s)])
+        return np.concatenate(parts)
+
+    def initial_coordinates(self, t, delta=None, delta_dot=None):
+        """Consistent (q, v) at time t with the drive's angle and rate and the given modal state."""
+        body, lay, spec = self.body, self.lay, self.body.spec
+        theta = self.mbs.drive.angle(t) if self.mbs.drive else 0.0
+        omega = self.mbs.drive.angular_velocity(t) if self.mbs.drive else 0.0
+        delta = np.zeros(lay.ma) if delta is None else np.asarray(delta, dtype=float)[lay.active_modes]
+        delta_dot = np.zeros(lay.ma) if delta_dot is None else np.asarray(delta_dot, float)[lay.active_modes]
+        q = body.initial_coordinates(lay, theta, delta)
+        rho = spec.rho_of_angle(theta)
+        rho_dot = omega * spec.rho_of_angle(theta + np.pi / 2) if spec.name == "compact" else \
+            omega * _planar_rotation_rate(spec, theta)
+        v = np.zeros(lay.nq)
+        v[lay.rho] = rho_dot
+        v[lay.delta] = delta_dot
+        v[lay.gamma] = (np.outer(delta_dot, rho) + np.outer(delta, rho_dot)).ravel()
+        return q, v
+
+
+def _planar_rotation_rate(spec, theta):
+    """dρ/dθ for the vec(A) forms."""
+    c, s = np.cos(theta), np.sin(theta)
+    dA = np.zeros((spec.d, spec.d))
+    dA[:2, :2] = [[-s, -c], [c, -s]]
+    return dA.flatten(order="F")
+
+
+# ---- results and the solve ----------------------------------------------------------------------
+class Result:
+    """Per-step records of a run; arrays are cut to the steps actually completed."""
+
+    def __init__(self, n_steps, n_modes, n_sensors):
+        self.t = np.full(n_steps, np.nan)
+        self.sensor_values = np.full((n_steps, n_sensors, 2), np.nan)
+        self.active_modes = np.zeros((n_steps, n_modes), dtype=bool)
+        self.mode_energy = np.zeros((n_steps, n_modes))
+        self.flexible_energy = np.full(n_steps, np.nan)
+        self.constraint_residual = np.full(n_steps, np.nan)
+        self.completed = 0
+        self.info = {}
+
+    def arrays(self):
+        k = self.completed
+        active = self.active_modes[:k]
+        return {"t": self.t[:k], "sensor_values": self.sensor_values[:k], "active_modes": active,
+                "n_active": active.sum(axis=1), "mode_energy": self.mode_energy[:k],
+                "flexible_energy": self.flexible_energy[:k],
+                "constraint_residual": self.constraint_residual[:k]}
+
+
+def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None):
+    """Integrate ``mbs`` with index-3 generalized-α. Returns a :class:`Result`.
+
+    On a solver failure or a non-finite load, the raised error carries ``partial_result``.
+    """
+    settings = simulationSettings or SimulationSettings()
+    ti = settings.timeIntegration
+    ti.validate()
+    if mbs.body is None:
+        mbs.Assemble()
+    body = mbs.body
+    m = body.m
+    basis = basis or FixedBasis(m)
+    solver = GeneralizedAlpha(ti.generalizedAlpha, ti.newton, settings.factorizationCacheSize)
+    n_steps, h, t0 = ti.numberOfSteps, ti.stepSize, ti.startTime
+    result = Result(n_steps, m, len(mbs.sensors))
+    obj = mbs.objects[0]
+
+    active = basis.initial_active()
+    problem = mbs.problem(active)
+    q0, v0 = problem.initial_coordinates(t0, obj.initialModalCoordinates, obj.initialModalVelocities)
+    state = solver.initial_state(problem, t0, q0, v0)
+    wall_start = time.perf_counter()
+    report_every = max(1, n_steps // 20)
+    try:
+        for step in range(1, n_steps + 1):
+            state = solver.step(problem, state, h, step, t1=t0 + step * h)
+            _record(result, step - 1, mbs, problem, state, basis)
+            new_active = basis.select(state.t, result.mode_energy[step - 1], problem.active_modes)
+            if new_active is not problem.active_modes:
+                problem, state = _change_active_set(mbs, problem, state, new_active)
+            if progress and step % report_every == 0:
+                progress(step, n_steps, state.t, time.perf_counter() - wall_start)
+    except (SolverDivergenceError, LoadError) as err:
+        result.info = _info(solver, basis, time.perf_counter() - wall_start)
+        err.partial_result = result
+        raise
+    result.info = _info(solver, basis, time.perf_counter() - wall_start)
+    return result
+
+
+def _info(solver, basis, wall):
+    s = solver.stats
+    return {"wall_time_s": wall, "steps": s.steps, "newton_iterations": s.newton_iterations,
+            "jacobian_updates": s.jacobian_updates, "factorizations": s.factorizations,
+            "factorization_cache_hits": s.cache_hits, "factorization_cache_size": len(solver.cache),
+            "reactivations": basis.reactivations, "discarded_energy": basis.discarded_energy}
+
+
+def _record(result, i, mbs, problem, state, basis):
+    lay, body = problem.lay, problem.body
+    result.t[i] = state.t
+    for j, sensor in enumerate(mbs.sensors):
+        result.sensor_values[i, j] = body.deflection(lay, state.q, sensor.node)
+    energy = body.coordinate_energy(lay, state.q, state.v) if basis.measure == "seed" else \
+        body.modal_energy(lay, state.q, state.v)
+    result.mode_energy[i, lay.active_modes] = energy
+    result.active_modes[i, lay.active_modes] = True
+    result.flexible_energy[i] = body.modal_energy(lay, state.q, state.v).sum()
+    result.constraint_residual[i] = np.max(np.abs(problem.constraints(state.t, state.q)))
+    result.completed = i + 1
+
+
+def _change_active_set(mbs, problem, state, new_active):
+    raise NotImplementedError("variable basis: see fncf_exu.basis")
+
+
+def print_progress(step, n_steps, t, wall):
+    """A one-line terminal progress report."""
+    rate = wall / step
+    sys.stderr.write(f"\r  step {step}/{n_steps}  t={t:.4f} s  {1e3 * rate:.3f} ms/step  "
+                     f"ETA {rate * (n_steps - step):.1f} s ")
+    if step == n_steps:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
