@@ -16,6 +16,6 @@ class FixedBasis:
     def initial_active(self):
         return self.active
 
-    def select(self, t, mode_energy, active):
-        """Active modes for the next step given the per-mode energy of the current active set."""
-        return active
+    def select(self, state, problem, result, step):
+        """Active modes for the next step (the same array object when nothing changes)."""
+        return problem.active_modes

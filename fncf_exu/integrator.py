@@ -31,6 +31,7 @@ class State:
     a: np.ndarray        # q̈
     acc: np.ndarray      # generalized-α auxiliary acceleration
     lam: np.ndarray
+    constraint_residual: float = float("nan")   # max-norm of c(q) at the converged step
 
 
 @dataclass
@@ -106,7 +107,10 @@ class GeneralizedAlpha:
     Jacobian alike, which makes every block of the iteration matrix O(1) in h.
     """
 
-    def __init__(self, alpha_settings=None, newton=None, cache_entries=16):
+    def __init__(self, alpha_settings=None, newton=None, cache_entries=16, engine="numba"):
+        if engine not in ("numba", "numpy"):
+            raise SettingsError(f"unknown engine {engine!r}; choose 'numba' or 'numpy'")
+        self.engine = engine
         self.alpha_settings = alpha_settings or GeneralizedAlphaSettings()
         self.newton = newton or NewtonSettings()
         self.newton.validate()
@@ -145,6 +149,9 @@ class GeneralizedAlpha:
         a = state.a.copy()
         lam = state.lam.copy()
         nq = a.size
+        if self.engine == "numba" and hasattr(problem, "kernel_data"):
+            return self._step_compiled(problem, state, h, step_index, t1, a, lam, q_base, v_base, acc_base,
+                                       c_acc, beta_p)
 
         def unpack(a):
             acc = acc_base + c_acc * a
@@ -167,14 +174,7 @@ class GeneralizedAlpha:
             if not np.all(np.isfinite(rhs)):
                 raise self._diverged("residual is not finite", step_index, t1, norms, problem)
             if lu is None:
-                Kt, Cq = problem.jacobians(t1, q, lam)
-                self.stats.jacobian_updates += 1
-                nc = Cq.shape[0]
-                J = np.empty((nq + nc, nq + nc))
-                J[:nq, :nq] = problem.mass + Kt / beta_p
-                J[:nq, nq:] = Cq.T
-                J[nq:, :nq] = Cq
-                J[nq:, nq:] = 0.0
+                J = self._iteration_matrix(problem, t1, q, lam, beta_p)
                 lu = la.lu_factor(J, check_finite=False)
                 frame_angle = problem.frame_angle(q)
                 self.stats.factorizations += 1
@@ -209,7 +209,61 @@ class GeneralizedAlpha:
             raise self._diverged(f"Newton did not converge in {self.newton.maxIterations} iterations",
                                  step_index, t1, norms, problem)
         self.stats.steps += 1
-        return State(t1, q, v, a, acc, lam)
+        return State(t1, q, v, a, acc, lam, float(np.max(np.abs(problem.constraints(t1, q)))))
+
+    def _iteration_matrix(self, problem, t1, q, lam, beta_p):
+        Kt, Cq = problem.jacobians(t1, q, lam)
+        self.stats.jacobian_updates += 1
+        nq, nc = q.size, Cq.shape[0]
+        J = np.empty((nq + nc, nq + nc))
+        J[:nq, :nq] = problem.mass + Kt / beta_p
+        J[:nq, nq:] = Cq.T
+        J[nq:, :nq] = Cq
+        J[nq:, nq:] = 0.0
+        return J
+
+    def _step_compiled(self, problem, state, h, step_index, t1, a, lam, q_base, v_base, acc_base, c_acc, beta_p):
+        """The Newton loop in one compiled call (fncf_exu.kernels); Python only refreshes the matrix."""
+        from fncf_exu import kernels
+        bt, gm = self.beta, self.gamma
+        kd = problem.kernel_data()
+        P = problem.load_matrix(t1)
+        theta = problem.drive_angle(t1)
+        coeffs = np.array([c_acc, bt, gm, beta_p])
+        key = (problem.key, h, "inverse")
+        cached = self.cache.get(key)
+        if cached is not None:
+            self.stats.cache_hits += 1
+        fresh = False
+        nt = self.newton
+        for _ in range(3):
+            if cached is None:
+                q = q_base + h * h * bt * (acc_base + c_acc * a)
+                J = self._iteration_matrix(problem, t1, q, lam, beta_p)
+                cached = (la.inv(J, check_finite=False), problem.frame_angle(q))
+                self.stats.factorizations += 1
+                self.cache.put(key, cached)
+                fresh = True
+            Jinv, frame0 = cached
+            status, iterations, norms = kernels.newton_step(
+                a, lam, q_base, v_base, acc_base, h, coeffs, kd.mass, kd.kdiag, P, theta, Jinv, frame0,
+                kd.d, kd.r, kd.L, kd.ma, kd.pairs, kd.n_pin, kd.has_drive, kd.px, kd.py, kd.n_rigid,
+                nt.relativeTolerance, nt.absoluteTolerance, int(nt.maxIterations), nt.modifiedNewtonContractivity,
+                fresh)
+            self.stats.newton_iterations += iterations
+            if status == kernels.CONVERGED:
+                break
+            if status == kernels.NOT_FINITE:
+                raise self._diverged("Newton increment is not finite", step_index, t1, [tuple(norms)], problem)
+            if fresh:
+                raise self._diverged(f"Newton did not converge in {nt.maxIterations} iterations",
+                                     step_index, t1, [tuple(norms)], problem)
+            cached = None          # stale matrix: refresh at the current iterate
+        acc = acc_base + c_acc * a
+        self.stats.steps += 1
+        q = q_base + h * h * bt * acc
+        residual = kernels.constraint_max(q, theta, kd.d, kd.r, kd.L, kd.ma, kd.pairs, kd.n_pin, kd.has_drive)
+        return State(t1, q, v_base + h * gm * acc, a, acc, lam, residual)
 
     def _increment_error(self, dq, q, n_rigid):
         """Position-level increment per group (rigid frame, flexible) against rtol·|q| + atol; ≤ 1 is converged."""

@@ -12,6 +12,7 @@
 import sys
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -49,6 +50,7 @@ class TimeIntegrationSettings:
 class SimulationSettings:
     timeIntegration: TimeIntegrationSettings = field(default_factory=TimeIntegrationSettings)
     factorizationCacheSize: int = 16
+    engine: str = "numba"          # "numpy": the reference Newton loop in Python
 
 
 def time_step_settings(dt, t_end, t_start=0.0):
@@ -183,6 +185,7 @@ class AssembledProblem:
                                    for item in mbs.loads]).reshape(len(mbs.loads), lay.nq, self.body.r)
             lay.load_patterns = cache
         self.load_patterns = cache[key]
+        self._patterns_flat = self.load_patterns.reshape(len(mbs.loads), lay.nq * self.body.r)
         self._load_t = None
         self._rotating_pairs()
 
@@ -198,6 +201,21 @@ class AssembledProblem:
             xs.append(nq + lay.nc)
         self._px = np.array(xs, dtype=int)
         self._py = self._px + 1
+
+    def drive_angle(self, t):
+        return float(self.mbs.drive.angle(t)) if self.n_drive else 0.0
+
+    def kernel_data(self):
+        """Flat arrays and sizes for :func:`fncf_exu.kernels.newton_step`."""
+        kd = getattr(self, "_kernel_data", None)
+        if kd is None:
+            spec = self.body.spec
+            kd = self._kernel_data = SimpleNamespace(
+                mass=np.ascontiguousarray(self.mass), kdiag=self.kdiag, d=spec.d, r=spec.r, L=spec.column_length,
+                ma=self.lay.ma, pairs=np.array(spec.orthonormal_pairs, dtype=np.int64), n_pin=self.n_pin,
+                has_drive=bool(self.n_drive), px=self._px.astype(np.int64), py=self._py.astype(np.int64),
+                n_rigid=self.n_rigid)
+        return kd
 
     def frame_angle(self, q):
         rho = q[self.lay.rho]
@@ -217,7 +235,7 @@ class AssembledProblem:
         """P(t) with Q = P ρ (body-frame loads)."""
         if self._load_t != t:
             values = np.array([item.load.value(t) for item in self.mbs.loads])
-            self._P = np.tensordot(values, self.load_patterns, axes=1) if values.size else \
+            self._P = (values @ self._patterns_flat).reshape(self.lay.nq, self.body.r) if values.size else \
                 np.zeros((self.lay.nq, self.body.r))
             self._load_t = t
         return self._P
@@ -306,24 +324,35 @@ def _planar_rotation_rate(spec, theta):
 
 # ---- results and the solve ----------------------------------------------------------------------
 class Result:
-    """Per-step records of a run; arrays are cut to the steps actually completed."""
+    """Per-step records of a run; arrays are cut to the steps actually completed.
 
-    def __init__(self, n_steps, n_modes, n_sensors):
+    The loop stores only t, δ, δ̇, the active set and the constraint residual; sensors and energies
+    are derived from them in :meth:`arrays`, vectorised.
+    """
+
+    def __init__(self, n_steps, body, sensor_nodes):
+        m = body.m
+        self.body, self.sensor_nodes = body, list(sensor_nodes)
         self.t = np.full(n_steps, np.nan)
-        self.sensor_values = np.full((n_steps, n_sensors, 2), np.nan)
-        self.active_modes = np.zeros((n_steps, n_modes), dtype=bool)
-        self.mode_energy = np.zeros((n_steps, n_modes))
-        self.flexible_energy = np.full(n_steps, np.nan)
+        self.delta = np.zeros((n_steps, m))
+        self.delta_dot = np.zeros((n_steps, m))
+        self.active_modes = np.zeros((n_steps, m), dtype=bool)
+        self.selection_energy = None              # per-mode energy the basis selected on, if any
         self.constraint_residual = np.full(n_steps, np.nan)
         self.completed = 0
         self.info = {}
 
     def arrays(self):
         k = self.completed
+        delta, delta_dot = self.delta[:k], self.delta_dot[:k]
+        Phi, omega = self.body.model.Phi, self.body.omega
+        sensors = np.stack([delta @ Phi[2 * p:2 * p + 2].T for p in self.sensor_nodes], axis=1) \
+            if self.sensor_nodes else np.zeros((k, 0, 2))
+        modal = 0.5 * delta_dot ** 2 + 0.5 * (omega * delta) ** 2
+        energy = modal if self.selection_energy is None else self.selection_energy[:k]
         active = self.active_modes[:k]
-        return {"t": self.t[:k], "sensor_values": self.sensor_values[:k], "active_modes": active,
-                "n_active": active.sum(axis=1), "mode_energy": self.mode_energy[:k],
-                "flexible_energy": self.flexible_energy[:k],
+        return {"t": self.t[:k], "sensor_values": sensors, "active_modes": active,
+                "n_active": active.sum(axis=1), "mode_energy": energy, "flexible_energy": modal.sum(axis=1),
                 "constraint_residual": self.constraint_residual[:k]}
 
 
@@ -340,22 +369,25 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None):
     body = mbs.body
     m = body.m
     basis = basis or FixedBasis(m)
-    solver = GeneralizedAlpha(ti.generalizedAlpha, ti.newton, settings.factorizationCacheSize)
+    solver = GeneralizedAlpha(ti.generalizedAlpha, ti.newton, settings.factorizationCacheSize, settings.engine)
     n_steps, h, t0 = ti.numberOfSteps, ti.stepSize, ti.startTime
-    result = Result(n_steps, m, len(mbs.sensors))
+    result = Result(n_steps, body, [sensor.node for sensor in mbs.sensors])
     obj = mbs.objects[0]
 
     active = basis.initial_active()
     problem = mbs.problem(active)
     q0, v0 = problem.initial_coordinates(t0, obj.initialModalCoordinates, obj.initialModalVelocities)
     state = solver.initial_state(problem, t0, q0, v0)
+    if solver.engine == "numba":
+        from fncf_exu.kernels import warm_up
+        warm_up()
     wall_start = time.perf_counter()
     report_every = max(1, n_steps // 20)
     try:
         for step in range(1, n_steps + 1):
             state = solver.step(problem, state, h, step, t1=t0 + step * h)
             _record(result, step - 1, mbs, problem, state, basis)
-            new_active = basis.select(state.t, result.mode_energy[step - 1], problem.active_modes)
+            new_active = basis.select(state, problem, result, step - 1)
             if new_active is not problem.active_modes:
                 problem, state = _change_active_set(mbs, problem, state, new_active)
             if progress and step % report_every == 0:
@@ -377,16 +409,12 @@ def _info(solver, basis, wall):
 
 
 def _record(result, i, mbs, problem, state, basis):
-    lay, body = problem.lay, problem.body
+    lay = problem.lay
     result.t[i] = state.t
-    for j, sensor in enumerate(mbs.sensors):
-        result.sensor_values[i, j] = body.deflection(lay, state.q, sensor.node)
-    energy = body.coordinate_energy(lay, state.q, state.v) if basis.measure == "seed" else \
-        body.modal_energy(lay, state.q, state.v)
-    result.mode_energy[i, lay.active_modes] = energy
+    result.delta[i, lay.active_modes] = state.q[lay.delta]
+    result.delta_dot[i, lay.active_modes] = state.v[lay.delta]
     result.active_modes[i, lay.active_modes] = True
-    result.flexible_energy[i] = body.modal_energy(lay, state.q, state.v).sum()
-    result.constraint_residual[i] = np.max(np.abs(problem.constraints(state.t, state.q)))
+    result.constraint_residual[i] = state.constraint_residual
     result.completed = i + 1
 
 
