@@ -122,6 +122,7 @@ class FNCFBody:
         self.d, self.r, self.m, self.n = d, r, m, n
         self.nq_full = d + r + m * (1 + r)
         self.omega = np.asarray(model.omega, dtype=float)
+        self.omega2 = self.omega ** 2
         self._layouts = {}
 
         # N_p blocks: B = [B_t, B_rho, 0, B_gamma] (d n × nq), built column-wise
@@ -141,6 +142,8 @@ class FNCFBody:
             MB[:, axis, :] = M_scalar_nodes @ Bn[:, axis, :]
         self.mass_full = self.B.T @ MB.reshape(n * d, -1)
         self.mass_full = 0.5 * (self.mass_full + self.mass_full.T)
+        gamma_rows = d + r + m + np.arange(m * r)
+        self.mass_gamma_frame = np.ascontiguousarray(self.mass_full[np.ix_(gamma_rows, np.arange(d + r))])
         self.stiffness_diag_full = np.zeros(self.nq_full)
         self.stiffness_diag_full[d + r:d + r + m] = self.omega ** 2
 
@@ -249,8 +252,10 @@ class FNCFBody:
     # ---- energies and recovery ---------------------------------------------------------------
     def coordinate_energy(self, lay, q, v):
         """Seed eq. (3) element-wise on the flexible coordinates [δ; γ], summed per mode (1 + r entries)."""
-        flex = np.concatenate([lay.delta, lay.gamma])
-        Mf = lay.mass[np.ix_(flex, flex)]
+        flex = slice(self.d + self.r, lay.nq)              # [δ; γ] are the trailing coordinates
+        Mf = getattr(lay, "mass_flex", None)
+        if Mf is None:
+            Mf = lay.mass_flex = np.ascontiguousarray(lay.mass[flex, flex])
         vf, qf = v[flex], q[flex]
         e = 0.5 * vf * (Mf @ vf) + 0.5 * qf * (lay.stiffness_diag[flex] * qf)
         per_mode = e[:lay.ma] + e[lay.ma:].reshape(lay.ma, self.r).sum(axis=1)

@@ -16,7 +16,20 @@ def _parser():
     run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"])
     run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"])
     run.add_argument("--modes", type=int, default=50)
-    run.add_argument("--basis", default="fixed", choices=["fixed"])
+    run.add_argument("--basis", default="fixed", choices=["fixed", "variable"])
+    run.add_argument("--threshold-abs", type=float, default=None, help="drop modes below this energy [J]")
+    run.add_argument("--threshold-rel", type=float, default=None,
+                     help="drop modes below this fraction of the flexible energy (default 1e-3 if no threshold given)")
+    run.add_argument("--energy", default="modal", choices=["modal", "seed"],
+                     help="per-mode energy: local modal energy, or the seed's eq. (3) summed per mode")
+    run.add_argument("--reactivation", default="predictive",
+                     help="seed (all modes for one step when the flexible energy rises) or predictive")
+    run.add_argument("--hysteresis", type=float, default=10.0, help="predictive: drop below threshold/hysteresis")
+    run.add_argument("--dwell-periods", type=float, default=1.0, help="predictive: minimum active time, in periods")
+    run.add_argument("--no-reference", action="store_true",
+                     help="variable basis: skip the fixed-basis reference run (no error, no figure2.png)")
+    run.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
+    run.add_argument("--exaggeration", type=float, default=200.0, help="deformation scale in the rerun scene")
     run.add_argument("--dt", type=float, default=1e-4)
     run.add_argument("--t-end", type=float, default=1.0)
     run.add_argument("--spectral-radius", type=float, default=0.9)
@@ -45,11 +58,18 @@ def _run(args):
     from fncf_exu.run import RunOptions, run
     options = RunOptions(scenario=args.scenario, solver=args.solver, form=args.form, modes=args.modes,
                          basis=args.basis, dt=args.dt, t_end=args.t_end,
-                         spectral_radius=args.spectral_radius, progress=not args.quiet)
+                         spectral_radius=args.spectral_radius, threshold_abs=args.threshold_abs,
+                         threshold_rel=args.threshold_rel, energy=args.energy, reactivation=args.reactivation,
+                         hysteresis=args.hysteresis, dwell_periods=args.dwell_periods,
+                         reference=not args.no_reference, rerun=not args.no_rerun,
+                         exaggeration=args.exaggeration, progress=not args.quiet)
     _, summary = run(options, args.out)
-    keys = ("solver", "form", "modes", "steps", "wall_time_s", "max_constraint_residual", "probe_deflection_max")
-    print(json.dumps({k: summary[k] for k in keys}))
-    print(f"wrote {Path(args.out) / 'result.npz'}, summary.json, deflection.png")
+    keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
+            "max_constraint_residual", "probe_deflection_max", "probe_error_vs_fixed", "reference_wall_time_s")
+    print(json.dumps({k: summary[k] for k in keys if k in summary}))
+    files = [f for f in ("result.npz", "summary.json", "deflection.png", "figure2.png", "recording.rrd")
+             if (Path(args.out) / f).exists()]
+    print(f"wrote {', '.join(files)} in {args.out}")
     return 0
 
 

@@ -211,6 +211,50 @@ class GeneralizedAlpha:
         self.stats.steps += 1
         return State(t1, q, v, a, acc, lam, float(np.max(np.abs(problem.constraints(t1, q)))))
 
+    def beta_prime(self, h):
+        return (1 - self.alpha_m) / (self.beta * h * h * (1 - self.alpha_f))
+
+    def compiled_matrix(self, problem, h, t1, q, lam, exact=False):
+        """(J⁻¹, frame angle, fresh) for the compiled loop: cached per active set; a new set starts
+        from the full-set template, ``exact`` rebuilds it at (q, λ)."""
+        key = (problem.key, h, "inverse")
+        cached = None if exact else self.cache.get(key)
+        if cached is not None:
+            self.stats.cache_hits += 1
+            return cached[0], cached[1], False
+        beta_p = self.beta_prime(h)
+        template = None if exact else self._template(problem, h, t1, q, lam, beta_p)
+        if template is not None:
+            J_full, frame = template
+            S = problem.unknown_index
+            cached = (la.inv(J_full[np.ix_(S, S)], check_finite=False), frame)
+        else:
+            J = self._iteration_matrix(problem, t1, q, lam, beta_p)
+            cached = (la.inv(J, check_finite=False), problem.frame_angle(q))
+        self.stats.factorizations += 1
+        self.cache.put(key, cached)
+        return cached[0], cached[1], template is None
+
+    def _template(self, problem, h, t1, q, lam, beta_p):
+        """The full-set iteration matrix and its frame angle, built once per (system, h).
+
+        The matrix of any active set is its principal submatrix (the reduced equations are index
+        selections of the full ones), so a new active set costs one small inverse, no assembly.
+        """
+        if not hasattr(problem, "unknown_index"):
+            return None
+        templates = self.__dict__.setdefault("_templates", {})
+        key = (problem.key[0], h)
+        if key not in templates:
+            full = problem.full_problem()
+            S = problem.unknown_index
+            n_full = full.lay.nq + full.nc
+            x = np.zeros(n_full)
+            x[S] = np.concatenate([q, lam])
+            q_full, lam_full = x[:full.lay.nq], x[full.lay.nq:]
+            templates[key] = (self._iteration_matrix(full, t1, q_full, lam_full, beta_p), full.frame_angle(q_full))
+        return templates[key]
+
     def _iteration_matrix(self, problem, t1, q, lam, beta_p):
         Kt, Cq = problem.jacobians(t1, q, lam)
         self.stats.jacobian_updates += 1
@@ -229,7 +273,6 @@ class GeneralizedAlpha:
         kd = problem.kernel_data()
         P = problem.load_matrix(t1)
         theta = problem.drive_angle(t1)
-        coeffs = np.array([c_acc, bt, gm, beta_p])
         key = (problem.key, h, "inverse")
         cached = self.cache.get(key)
         if cached is not None:
@@ -239,17 +282,24 @@ class GeneralizedAlpha:
         for _ in range(3):
             if cached is None:
                 q = q_base + h * h * bt * (acc_base + c_acc * a)
-                J = self._iteration_matrix(problem, t1, q, lam, beta_p)
-                cached = (la.inv(J, check_finite=False), problem.frame_angle(q))
+                template = self._template(problem, h, t1, q, lam, beta_p) if not fresh else None
+                if template is not None:      # first try: index selection on the full-set matrix
+                    J_full, frame = template
+                    S = problem.unknown_index
+                    cached = (la.inv(J_full[np.ix_(S, S)], check_finite=False), frame)
+                else:
+                    J = self._iteration_matrix(problem, t1, q, lam, beta_p)
+                    cached = (la.inv(J, check_finite=False), problem.frame_angle(q))
+                    fresh = True
                 self.stats.factorizations += 1
                 self.cache.put(key, cached)
-                fresh = True
             Jinv, frame0 = cached
-            status, iterations, norms = kernels.newton_step(
-                a, lam, q_base, v_base, acc_base, h, coeffs, kd.mass, kd.kdiag, P, theta, Jinv, frame0,
-                kd.d, kd.r, kd.L, kd.ma, kd.pairs, kd.n_pin, kd.has_drive, kd.px, kd.py, kd.n_rigid,
-                nt.relativeTolerance, nt.absoluteTolerance, int(nt.maxIterations), nt.modifiedNewtonContractivity,
-                fresh)
+            ints = np.array([kd.d, kd.r, kd.L, kd.ma, kd.n_pin, kd.has_drive, kd.n_rigid, nt.maxIterations, fresh],
+                            dtype=np.int64)
+            floats = np.array([h, c_acc, bt, beta_p, theta, frame0, nt.relativeTolerance, nt.absoluteTolerance,
+                               nt.modifiedNewtonContractivity])
+            status, iterations, norms = kernels.newton_step(a, lam, q_base, acc_base, kd.mass, kd.kdiag, P, Jinv,
+                                                            kd.pairs, kd.px, kd.py, ints, floats)
             self.stats.newton_iterations += iterations
             if status == kernels.CONVERGED:
                 break
@@ -258,7 +308,7 @@ class GeneralizedAlpha:
             if fresh:
                 raise self._diverged(f"Newton did not converge in {nt.maxIterations} iterations",
                                      step_index, t1, [tuple(norms)], problem)
-            cached = None          # stale matrix: refresh at the current iterate
+            cached, fresh = None, True     # stale matrix: refresh at the current iterate
         acc = acc_base + c_acc * a
         self.stats.steps += 1
         q = q_base + h * h * bt * acc

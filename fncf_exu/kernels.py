@@ -74,11 +74,17 @@ def _rotate(x, px, py, phi):
 
 
 @njit(cache=True)
-def newton_step(a, lam, q_base, v_base, acc_base, h, coeffs, mass, kdiag, P, theta, Jinv, frame0,
-                d, r, L, ma, pairs, n_pin, has_drive, px, py, n_rigid, rtol, atol, max_iter, contractivity,
-                fresh):
-    """Modified Newton on (q̈, λ) from the guess (a, lam), in place. Returns (status, iterations, norms)."""
-    c_acc, bt, gm, beta_p = coeffs[0], coeffs[1], coeffs[2], coeffs[3]
+def newton_step(a, lam, q_base, acc_base, mass, kdiag, P, Jinv, pairs, px, py, ints, floats):
+    """Modified Newton on (q̈, λ) from the guess (a, lam), in place. Returns (status, iterations, norms).
+
+    ints = [d, r, L, m_active, n_pin, has_drive, n_rigid, max_iter, fresh]
+    floats = [h, c_acc, β, β', θ(t), frame angle of Jinv, rtol, atol, contractivity]
+    (packed: numba's dispatch cost grows with the argument count).
+    """
+    d, r, L, ma, n_pin, has_drive, n_rigid, max_iter, fresh = (ints[0], ints[1], ints[2], ints[3], ints[4],
+                                                                ints[5] != 0, ints[6], ints[7], ints[8] != 0)
+    h, c_acc, bt, beta_p, theta, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
+    rtol, atol, contractivity = floats[6], floats[7], floats[8]
     nq = a.size
     n = nq + lam.size
     rhs = np.empty(n)
@@ -161,7 +167,117 @@ def warm_up():
     eye = np.eye(nq + nc)
     pairs = np.zeros((1, 2), dtype=np.int64)
     idx = np.array([0, 2, 5], dtype=np.int64)
-    newton_step(np.zeros(nq), np.zeros(nc), q, q, q, 1e-4, np.ones(4), np.eye(nq), np.zeros(nq),
-                np.zeros((nq, 2)), 0.0, eye, 0.0, 2, 2, 2, 1, pairs, 2, True, idx, idx + 1, 4,
-                1e-10, 1e-15, 1, 0.3, True)
+    newton_step(np.zeros(nq), np.zeros(nc), q, q, np.eye(nq), np.zeros(nq), np.zeros((nq, 2)), eye, pairs,
+                idx, idx + 1, np.array([2, 2, 2, 1, 2, 1, 4, 1, 1], dtype=np.int64),
+                np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3]))
     constraint_max(q, 0.0, 2, 2, 2, 1, pairs, 2, True)
+    m, n = 2, 3
+    ints = np.array([2, 2, 2, 1, 2, 1, 4, 1, 1], dtype=np.int64)
+    floats = np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3, 0.0, 0.5, 0.5])
+    integrate(q.copy(), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nc), np.eye(nq), np.zeros(nq),
+              np.zeros((1, nq, 2)), np.zeros((n, 1)), np.zeros(n), np.arange(1, n + 1) * 1e-4, eye, pairs, idx,
+              idx + 1, ints, floats, np.array([1.0, 0.0, 0.1, np.inf, 1.0]), np.array([0], dtype=np.int64), np.ones(m),
+              np.zeros(m), np.zeros((1, m)), np.zeros((m * 2, 4)), np.zeros((n, m)), np.zeros((n, m)),
+              np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)), 0, 1)
+
+
+DONE, SELECT = 10, 11
+
+
+@njit(cache=True)
+def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_table, t_table, Jinv, pairs, px, py,
+              ints, floats, selection, active, omega, dwell_until, modal_patterns, mass_gamma_frame,
+              rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, i0, i1):
+    """Steps i0..i1-1 of a run with tabulated loads and drive angles, recording as it goes.
+
+    Returns (status, i, iterations, norms, previous_total): DONE after step i1-1; SELECT after step i
+    when the basis may change its active set (the Python basis decides); REFRESH / NOT_CONVERGED /
+    NOT_FINITE before step i, with the state left at step i-1.
+    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f, γ].
+    selection = [rule (0 none, 1 predictive, 2 seed), threshold_abs, threshold_rel, previous total energy,
+    hysteresis (predictive: drop below threshold / hysteresis)];
+    dwell_until: per mode, the first time at which it may be dropped.
+    """
+    d, r, ma = ints[0], ints[1], ints[3]
+    h, c_acc, bt = floats[0], floats[1], floats[2]
+    am, af, gm = floats[9], floats[10], floats[11]
+    nq, nl, m = q.size, load_patterns.shape[0], omega.size
+    n_rigid = d + r
+    rule = int(selection[0])
+    thr_abs, thr_rel, previous_total, hysteresis = selection[1], selection[2], selection[3], selection[4]
+    step_floats = floats[:9].copy()
+    step_ints = ints.copy()
+    P = np.zeros((nq, r))
+    a_new = np.empty(nq)
+    lam_new = np.empty(lam.size)
+    q_base = np.empty(nq)
+    v_base = np.empty(nq)
+    acc_base = np.empty(nq)
+    iterations = 0
+    norms = np.zeros(3)
+    for i in range(i0, i1):
+        for k in range(nq):
+            q_base[k] = q[k] + h * v[k] + h * h * (0.5 - bt) * acc[k]
+            v_base[k] = v[k] + h * (1 - gm) * acc[k]
+            acc_base[k] = (af * a[k] - am * acc[k]) / (1 - am)
+            a_new[k] = a[k]
+        lam_new[:] = lam
+        P[:, :] = 0.0
+        for j in range(nl):
+            P += load_table[i, j] * load_patterns[j]
+        step_floats[4] = theta_table[i]
+        status, its, norms = newton_step(a_new, lam_new, q_base, acc_base, mass, kdiag, P, Jinv, pairs, px, py,
+                                         step_ints, step_floats)
+        iterations += its
+        if status != CONVERGED:
+            return status, i, iterations, norms, previous_total
+        step_ints[8] = 0
+        for k in range(nq):
+            acc[k] = acc_base[k] + c_acc * a_new[k]
+            q[k] = q_base[k] + h * h * bt * acc[k]
+            v[k] = v_base[k] + h * gm * acc[k]
+            a[k] = a_new[k]
+        lam[:] = lam_new
+        rec_residual[i] = constraint_max(q, theta_table[i], d, r, ints[2], ma, pairs, ints[4], ints[5] != 0)
+        total = 0.0
+        for k in range(ma):
+            mode = active[k]
+            rec_delta[i, mode] = q[n_rigid + k]
+            rec_delta_dot[i, mode] = v[n_rigid + k]
+            rec_active[i, mode] = True
+            e = 0.5 * v[n_rigid + k] ** 2 + 0.5 * (omega[mode] * q[n_rigid + k]) ** 2
+            rec_energy[i, mode] = e
+            total += e
+        if rule == 0:
+            continue
+        thr = max(thr_abs, thr_rel * total)
+        if rule == 2:
+            rising = total > previous_total
+            previous_total = total
+            if rising and ma < m:
+                return SELECT, i, iterations, norms, previous_total
+            if not rising:
+                for k in range(ma):
+                    if rec_energy[i, active[k]] < thr:
+                        return SELECT, i, iterations, norms, previous_total
+            continue
+        # predictive: quasi-static modal load energy of every mode
+        a_frame = a[:n_rigid]
+        inertia = mass_gamma_frame @ a_frame
+        change = False
+        for mode in range(m):
+            f = 0.0
+            for j in range(nl):
+                f += load_table[i, j] * modal_patterns[j, mode]
+            for c in range(r):
+                f -= q[d + c] * inertia[mode * r + c]
+            predicted = 0.5 * f * f / (omega[mode] * omega[mode])
+            if rec_active[i, mode]:
+                drop = thr / hysteresis
+                if rec_energy[i, mode] < drop and predicted < drop and dwell_until[mode] <= t_table[i]:
+                    change = True
+            elif predicted > thr:
+                change = True
+            if change:
+                return SELECT, i, iterations, norms, previous_total
+    return DONE, i1, iterations, norms, previous_total

@@ -1,4 +1,5 @@
 """Prescribed drive and body-frame nodal loads (rotor-cyclic, SPEC §1)."""
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,7 +71,7 @@ class NodalLoad:
     def value(self, t):
         """Force magnitude at time t; a NaN/inf load is an error, not a silent NaN state."""
         f = float(self.magnitude(t))
-        if not np.isfinite(f):
+        if not math.isfinite(f):
             raise LoadError(f"load on nodes {self.nodes.tolist()} is not finite at t={t!r}: {f!r}")
         return f
 
@@ -87,7 +88,7 @@ class CyclicForce:
     phase_index: int = 0
 
     def __call__(self, t):
-        return self.F0 * 0.5 * (1.0 - np.cos(2.0 * np.pi * self.frequency * t + self.phase_index * np.pi / 2))
+        return self.F0 * 0.5 * (1.0 - math.cos(2.0 * math.pi * self.frequency * t + self.phase_index * math.pi / 2))
 
 
 def rotor_cyclic_loads(mesh, geometry, F0=10.0, frequency=20.0, outer_fraction=0.25):

@@ -64,3 +64,32 @@ def plot_deflection(t, deflection, path, title="", labels=("x", "y")):
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_figure2(fixed, variable, path, probe_node=430, title=""):
+    """Seed Figure 2: probe deflection, fixed vs variable basis, and the active mode count below."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5.6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    for k, (label, color) in enumerate((("x", "C0"), ("y", "C1"))):
+        top.plot(fixed["t"], 1e3 * fixed["probe_deflection"][:, k], color=color, lw=1.4, alpha=0.45,
+                 label=f"δ_{label}, fixed basis ({fixed['active_modes'].shape[1]} modes)")
+        top.plot(variable["t"], 1e3 * variable["probe_deflection"][:, k], color=color, lw=0.7, ls="--",
+                 label=f"δ_{label}, variable basis")
+    top.set_ylabel(f"deflection of node {probe_node} [mm]")
+    top.legend(fontsize=7, ncol=2, loc="upper left")
+    top.grid(alpha=0.3)
+    top.set_title(title, fontsize=9)
+    bottom.step(variable["t"], variable["n_active"], where="post", color="k", lw=0.8, label="variable basis")
+    bottom.axhline(fixed["active_modes"].shape[1], color="0.5", lw=1, ls=":", label="fixed basis")
+    bottom.set_ylabel("active modes")
+    bottom.set_xlabel("t [s]")
+    bottom.set_ylim(0, fixed["active_modes"].shape[1] + 3)
+    bottom.legend(fontsize=7, loc="upper right")
+    bottom.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

@@ -9,6 +9,7 @@ import numpy as np
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
+DEFAULT_THRESHOLD_REL = 1e-3     # chosen by tools/bench_variable_basis.py, see README
 SCENARIOS = ("rotor-cyclic",)
 
 
@@ -22,7 +23,16 @@ class RunOptions:
     dt: float = 1e-4
     t_end: float = 1.0
     spectral_radius: float = 0.9
-    mesh: str = None            # a meshio file instead of the default rotor (modes command only)
+    threshold_abs: float = None
+    threshold_rel: float = None
+    energy: str = "modal"
+    reactivation: str = "predictive"
+    hysteresis: float = 10.0
+    dwell_periods: float = 1.0
+    reference: bool = True      # variable basis: also run the fixed basis, for the error and figure2
+    rerun: bool = True
+    exaggeration: float = 200.0
+    scene_rate: float = 60.0
     progress: bool = True
 
     def validate(self):
@@ -30,10 +40,28 @@ class RunOptions:
             raise SettingsError(f"unknown scenario {self.scenario!r}; choose one of {', '.join(SCENARIOS)}")
         if self.solver not in SOLVERS:
             raise SettingsError(f"unknown solver {self.solver!r}; choose one of {', '.join(SOLVERS)}")
-        if self.basis != "fixed":
-            raise SettingsError(f"unknown basis {self.basis!r}; this version offers 'fixed'")
+        if self.basis not in ("fixed", "variable"):
+            raise SettingsError(f"unknown basis {self.basis!r}; choose 'fixed' or 'variable'")
+        if self.basis == "variable" and self.solver != "fncf":
+            raise SettingsError(f"--basis variable needs --solver fncf, got {self.solver!r} (Exudyn's bodies keep "
+                                f"a fixed basis)")
         if self.solver == "exudyn-ffrf" and self.form not in ("auto",):
             raise SettingsError(f"--form {self.form!r} does not apply to exudyn-ffrf (it has no FNCF form)")
+        if not (np.isfinite(self.exaggeration) and self.exaggeration > 0):
+            raise SettingsError(f"exaggeration must be finite and > 0, got {self.exaggeration!r}")
+        if not (np.isfinite(self.scene_rate) and self.scene_rate > 0):
+            raise SettingsError(f"scene_rate must be finite and > 0, got {self.scene_rate!r}")
+        self.make_basis()
+
+    def make_basis(self):
+        from fncf_exu.basis import FixedBasis, VariableBasis
+        if self.basis == "fixed":
+            return FixedBasis(self.modes)
+        rel = self.threshold_rel if (self.threshold_rel is not None or self.threshold_abs is not None) else \
+            DEFAULT_THRESHOLD_REL
+        return VariableBasis(self.modes, threshold_abs=self.threshold_abs, threshold_rel=rel, energy=self.energy,
+                             reactivation=self.reactivation, dwell_periods=self.dwell_periods,
+                             hysteresis=self.hysteresis)
 
 
 def versions():
@@ -69,14 +97,25 @@ def run(options, out_dir=None):
     form = mbs.form if options.solver != "exudyn-ffrf" else "ffrf"
     progress = print_progress if options.progress else None
     error = None
+    delta = angles = None
+    basis_info = {}
+    reference = None
     if options.solver == "fncf":
         setup_time = setup_modes + time.perf_counter() - settings_start
         try:
-            result = SolveDynamic(mbs, settings, progress=progress)
+            result = SolveDynamic(mbs, settings, basis=options.make_basis(), progress=progress)
         except (SolverDivergenceError, LoadError) as err:
             result, error = err.partial_result, err
         arrays = _fncf_arrays(result)
         info = result.info
+        delta = result.delta[:result.completed]
+        angles = np.array([mbs.drive_function.angle(t) for t in arrays["t"]])
+        basis_info = {k: info.get(k) for k in ("reactivations", "deactivations", "discarded_energy", "discard_bound")}
+        if options.basis == "variable" and options.reference and error is None:
+            fixed = SolveDynamic(rotor_cyclic_system(model, options.form), time_step_settings(options.dt, options.t_end))
+            reference = _fncf_arrays(fixed)
+            basis_info["reference_wall_time_s"] = fixed.info["wall_time_s"]
+            basis_info["probe_error_vs_fixed"] = relative_rms(arrays["probe_deflection"], reference["probe_deflection"])
     elif options.solver == "exudyn-fncf":
         from fncf_exu.exudyn_bridge import run_exudyn_fncf
         out = run_exudyn_fncf(mbs, settings)
@@ -102,6 +141,10 @@ def run(options, out_dir=None):
         "probe_deflection_max": float(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1)))
         if arrays["t"].size else 0.0,
         "spectral_radius": options.spectral_radius,
+        **basis_info,
+        **({"threshold_abs": options.threshold_abs, "threshold_rel": options.make_basis().threshold_rel,
+            "energy": options.energy, "reactivation": options.reactivation, "hysteresis": options.hysteresis,
+            "dwell_periods": options.dwell_periods} if options.basis == "variable" else {}),
         "frequencies_hz_first": [float(f) for f in model.frequencies_hz[:3]],
         "completed": error is None,
         "versions": versions(),
@@ -109,7 +152,14 @@ def run(options, out_dir=None):
     if error is not None:
         summary["error"] = str(error)
     if out_dir is not None:
-        write_outputs(out_dir, arrays, summary)
+        write_outputs(out_dir, arrays, summary, reference)
+        if options.rerun:
+            from fncf_exu.recording import write_recording
+            seconds = write_recording(Path(out_dir) / "recording.rrd", {**arrays, "probe_node": PROBE_NODE}, model,
+                                      delta, angles, exaggeration=options.exaggeration,
+                                      scene_rate=options.scene_rate, recording_id=f"{options.scenario}-{options.solver}")
+            summary["recording_time_s"] = seconds
+            (Path(out_dir) / "summary.json").write_text(json.dumps(summary, indent=2))
     if error is not None:
         raise error
     return arrays, summary
@@ -138,8 +188,8 @@ def _exudyn_arrays(out, model):
             "constraint_residual": out.get("constraint_residual", np.full(n, np.nan))}
 
 
-def write_outputs(out_dir, arrays, summary):
-    from fncf_exu.plots import plot_deflection
+def write_outputs(out_dir, arrays, summary, reference=None):
+    from fncf_exu.plots import plot_deflection, plot_figure2
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out / "result.npz", **arrays)
@@ -148,6 +198,10 @@ def write_outputs(out_dir, arrays, summary):
         plot_deflection(arrays["t"], arrays["probe_deflection"], out / "deflection.png",
                         title=f"{summary['scenario']} · {summary['solver']} ({summary['form']}, "
                               f"{summary['modes']} modes) · node {summary['probe_node']}")
+    if reference is not None:
+        plot_figure2(reference, arrays, out / "figure2.png", probe_node=summary["probe_node"],
+                     title=f"{summary['scenario']}, {summary['form']} form, {summary['modes']} modes, "
+                           f"threshold_rel={summary.get('threshold_rel')}, error {summary['probe_error_vs_fixed']:.2%}")
 
 
 def relative_rms(deflection, reference):

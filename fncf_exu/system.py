@@ -11,6 +11,7 @@
 """
 import sys
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
@@ -49,7 +50,7 @@ class TimeIntegrationSettings:
 @dataclass
 class SimulationSettings:
     timeIntegration: TimeIntegrationSettings = field(default_factory=TimeIntegrationSettings)
-    factorizationCacheSize: int = 16
+    factorizationCacheSize: int = 64
     engine: str = "numba"          # "numpy": the reference Newton loop in Python
 
 
@@ -117,6 +118,7 @@ class MainSystem:
         self.objects, self.constraints, self.loads, self.sensors = [], [], [], []
         self.body = None
         self.form = None
+        self._load_values_t = None
 
     def AddObject(self, item):
         if not isinstance(item, ObjectFNCF):
@@ -159,8 +161,24 @@ class MainSystem:
         self.drive = drives[0].drive if drives else None
         return self
 
+    def load_values(self, t):
+        """Magnitudes of every load at t, evaluated once per t for all active sets."""
+        if self._load_values_t != t:
+            self._load_values = np.array([item.load.value(t) for item in self.loads])
+            self._load_values_t = t
+        return self._load_values
+
     def problem(self, active_modes):
-        return AssembledProblem(self, self.body.layout(active_modes))
+        """The equations on one active set; cached (bounded), so returning to a set costs nothing."""
+        key = None if active_modes is None else tuple(int(k) for k in active_modes)
+        cache = self.__dict__.setdefault("_problems", OrderedDict())
+        problem = cache.get(key)
+        if problem is None:
+            problem = cache[key] = AssembledProblem(self, self.body.layout(active_modes))
+            while len(cache) > 64:
+                cache.popitem(last=False)
+        cache.move_to_end(key)
+        return problem
 
 
 class AssembledProblem:
@@ -202,6 +220,55 @@ class AssembledProblem:
         self._px = np.array(xs, dtype=int)
         self._py = self._px + 1
 
+    @property
+    def modal_patterns(self):
+        """(n_loads, m): φ_kᵀ (w e) of each body-frame load per unit magnitude, every mode."""
+        self.modal_load(0.0, None) if "_modal_load_patterns" not in self.mbs.__dict__ else None
+        return self.mbs._modal_load_patterns
+
+    def full_problem(self):
+        return self.mbs.problem(None)
+
+    @property
+    def unknown_index(self):
+        """Positions of this set's [q; λ] inside the full set's [q; λ]."""
+        idx = getattr(self, "_unknown_index", None)
+        if idx is None:
+            lay, body = self.lay, self.body
+            nq_full = body.nq_full
+            bilinear = lay.n_orth + (body.r * lay.active_modes[:, None] + np.arange(body.r)).ravel()
+            tail = lay.n_orth + body.m * body.r + np.arange(self.n_pin + self.n_drive)
+            idx = self._unknown_index = np.concatenate([lay.full_index, nq_full + np.arange(lay.n_orth),
+                                                        nq_full + bilinear, nq_full + tail])
+        return idx
+
+    def modal_load(self, t, state):
+        """f_k for every mode (m,): φ_kᵀ f̄ of the body-frame loads minus the inertia of the frame's
+        acceleration, ρᵀ M_{γ_k, frame} q̈_frame. Quasi-statically δ_k = f_k / ω_k²."""
+        body, lay = self.body, self.lay
+        patterns = self.mbs.__dict__.get("_modal_load_patterns")
+        if patterns is None:
+            patterns = np.array([item.load.weights @ (body.model.mode_vectors()[:, item.load.nodes, :]
+                                                       @ item.load.direction).T for item in self.mbs.loads])
+            self.mbs._modal_load_patterns = patterns.reshape(len(self.mbs.loads), body.m)
+            patterns = self.mbs._modal_load_patterns
+        values = self.mbs.load_values(t)
+        f = values @ patterns if values.size else np.zeros(body.m)
+        if state is None:
+            return f
+        rho = state.q[lay.rho]
+        inertia = (body.mass_gamma_frame @ state.a[:self.n_rigid]).reshape(body.m, body.r) @ rho
+        return f - inertia
+
+    def modal_load_rate(self, t, t_previous):
+        """ḟ_k of the external loads by a backward difference (zero at the first step)."""
+        if t_previous is None:
+            return np.zeros(self.body.m)
+        self.modal_load(t, None)
+        values = self.mbs.load_values(t)
+        values_previous = np.array([item.load.value(t_previous) for item in self.mbs.loads])
+        return (values - values_previous) @ self.mbs._modal_load_patterns / (t - t_previous)
+
     def drive_angle(self, t):
         return float(self.mbs.drive.angle(t)) if self.n_drive else 0.0
 
@@ -234,7 +301,7 @@ class AssembledProblem:
     def load_matrix(self, t):
         """P(t) with Q = P ρ (body-frame loads)."""
         if self._load_t != t:
-            values = np.array([item.load.value(t) for item in self.mbs.loads])
+            values = self.mbs.load_values(t)
             self._P = (values @ self._patterns_flat).reshape(self.lay.nq, self.body.r) if values.size else \
                 np.zeros((self.lay.nq, self.body.r))
             self._load_t = t
@@ -342,6 +409,10 @@ class Result:
         self.completed = 0
         self.info = {}
 
+    def modal_energy_total(self, i):
+        """Σ_k ½ δ̇_k² + ½ ω_k² δ_k² at recorded step i."""
+        return float(np.sum(0.5 * self.delta_dot[i] ** 2 + 0.5 * (self.body.omega * self.delta[i]) ** 2))
+
     def arrays(self):
         k = self.completed
         delta, delta_dot = self.delta[:k], self.delta_dot[:k]
@@ -381,17 +452,16 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None):
     if solver.engine == "numba":
         from fncf_exu.kernels import warm_up
         warm_up()
+    compiled = solver.engine == "numba" and getattr(basis, "measure", None) in (None, "modal")
+    if compiled:
+        times = t0 + h * np.arange(1, n_steps + 1)
+        tables = _tabulate(mbs, times)         # loads and drive once, outside the timed loop
     wall_start = time.perf_counter()
-    report_every = max(1, n_steps // 20)
     try:
-        for step in range(1, n_steps + 1):
-            state = solver.step(problem, state, h, step, t1=t0 + step * h)
-            _record(result, step - 1, mbs, problem, state, basis)
-            new_active = basis.select(state, problem, result, step - 1)
-            if new_active is not problem.active_modes:
-                problem, state = _change_active_set(mbs, problem, state, new_active)
-            if progress and step % report_every == 0:
-                progress(step, n_steps, state.t, time.perf_counter() - wall_start)
+        if compiled:
+            _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start)
+        else:
+            _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, progress, wall_start)
     except (SolverDivergenceError, LoadError) as err:
         result.info = _info(solver, basis, time.perf_counter() - wall_start)
         err.partial_result = result
@@ -400,12 +470,104 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None):
     return result
 
 
+def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, progress, wall_start):
+    """One Python-level step at a time (the numpy engine, the seed energy measure)."""
+    report_every = max(1, n_steps // 20)
+    for step in range(1, n_steps + 1):
+        state = solver.step(problem, state, h, step, t1=t0 + step * h)
+        _record(result, step - 1, mbs, problem, state, basis)
+        new_active = basis.select(state, problem, result, step - 1)
+        if new_active is not problem.active_modes:
+            problem, state = _change_active_set(mbs, problem, state, new_active, basis)
+        if progress and step % report_every == 0:
+            progress(step, n_steps, state.t, time.perf_counter() - wall_start)
+
+
+def _tabulate(mbs, times):
+    """Load magnitudes (N, n_loads) and drive angles (N,) on the step grid; the first non-finite load
+    ends the run there (the steps before it are still computed and kept)."""
+    loads = np.empty((times.size, len(mbs.loads)))
+    for j, item in enumerate(mbs.loads):
+        loads[:, j] = [item.load.magnitude(t) for t in times]
+    bad = np.flatnonzero(~np.all(np.isfinite(loads), axis=1))
+    error = None
+    if bad.size:
+        i = int(bad[0])
+        j = int(np.flatnonzero(~np.isfinite(loads[i]))[0])
+        error = LoadError(f"load on nodes {mbs.loads[j].load.nodes.tolist()} is not finite at "
+                          f"t={float(times[i])!r}: {float(loads[i, j])!r}")
+    theta = np.array([mbs.drive.angle(t) for t in times]) if mbs.drive else np.zeros(times.size)
+    return SimpleNamespace(loads=loads, theta=theta, n_valid=int(bad[0]) if bad.size else times.size, error=error)
+
+
+_RULES = {None: 0, "predictive": 1, "seed": 2}
+
+
+def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start):
+    """Stretches of steps in one compiled call; back in Python only where the basis may change its
+    active set, where the iteration matrix needs refreshing, and for progress reports."""
+    from fncf_exu import kernels
+    n_steps = times.size
+    result.t[:] = times
+    result.selection_energy = np.zeros_like(result.delta)
+    q, v, a, acc, lam = (np.array(x, dtype=float) for x in (state.q, state.v, state.a, state.acc, state.lam))
+    rule = _RULES[getattr(basis, "reactivation", None)]
+    selection = np.array([rule, getattr(basis, "threshold_abs", 0.0), getattr(basis, "threshold_rel", 0.0), np.inf,
+                          getattr(basis, "hysteresis", 1.0)])
+    dwell = getattr(basis, "dwell_until", np.zeros(mbs.body.m))
+    chunk = max(1, n_steps // 20)
+    body = mbs.body
+    i, fresh_needed = 0, False
+    n_run = tables.n_valid
+    while i < n_run:
+        Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
+        kd = problem.kernel_data()
+        nt = solver.newton
+        ints = np.array([kd.d, kd.r, kd.L, kd.ma, kd.n_pin, kd.has_drive, kd.n_rigid, nt.maxIterations, fresh],
+                        dtype=np.int64)
+        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h), 0.0,
+                           frame0, nt.relativeTolerance, nt.absoluteTolerance, nt.modifiedNewtonContractivity,
+                           solver.alpha_m, solver.alpha_f, solver.gamma])
+        stop = min(n_run, (i // chunk + 1) * chunk)
+        status, i_ret, iterations, norms, selection[3] = kernels.integrate(
+            q, v, a, acc, lam, kd.mass, kd.kdiag, problem.load_patterns, tables.loads, tables.theta, times, Jinv,
+            kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, dwell,
+            problem.modal_patterns, body.mass_gamma_frame, result.delta, result.delta_dot, result.active_modes,
+            result.constraint_residual, result.selection_energy, i, stop)
+        solver.stats.newton_iterations += iterations
+        fresh_needed = False
+        if status in (kernels.DONE, kernels.SELECT):
+            done = i_ret if status == kernels.DONE else i_ret + 1
+            solver.stats.steps += done - i
+            result.completed = done
+            i = done
+            if status == kernels.SELECT:
+                now = State(times[i_ret], q, v, a, acc, lam)
+                new_active = basis.select(now, problem, result, i_ret)
+                if new_active is not problem.active_modes:
+                    problem, now = _change_active_set(mbs, problem, now, new_active, basis)
+                    q, v, a, acc, lam = (np.array(x, dtype=float) for x in (now.q, now.v, now.a, now.acc, now.lam))
+            if progress and (i % chunk == 0 or i == n_steps):
+                progress(i, n_steps, times[i - 1], time.perf_counter() - wall_start)
+            continue
+        solver.stats.steps += i_ret - i
+        result.completed = i = i_ret
+        if status == kernels.REFRESH or (status == kernels.NOT_CONVERGED and not fresh):
+            fresh_needed = True
+            continue
+        what = "Newton increment is not finite" if status == kernels.NOT_FINITE else \
+            f"Newton did not converge in {nt.maxIterations} iterations"
+        raise solver._diverged(what, i + 1, times[i], [tuple(norms)], problem)
+    if tables.error is not None:
+        raise tables.error
+
+
 def _info(solver, basis, wall):
     s = solver.stats
     return {"wall_time_s": wall, "steps": s.steps, "newton_iterations": s.newton_iterations,
             "jacobian_updates": s.jacobian_updates, "factorizations": s.factorizations,
             "factorization_cache_hits": s.cache_hits, "factorization_cache_size": len(solver.cache),
-            "reactivations": basis.reactivations, "discarded_energy": basis.discarded_energy}
+            **basis.summary()}
 
 
 def _record(result, i, mbs, problem, state, basis):
@@ -418,8 +580,39 @@ def _record(result, i, mbs, problem, state, basis):
     result.completed = i + 1
 
 
-def _change_active_set(mbs, problem, state, new_active):
-    raise NotImplementedError("variable basis: see fncf_exu.basis")
+def _change_active_set(mbs, problem, state, new_active, basis):
+    """Carry the state to a new active set: dropped modes become exactly zero in every array (they
+    leave the system), new ones start at the basis' restart values with γ = δ ρ consistent."""
+    body = mbs.body
+    old, new_problem = problem.lay, mbs.problem(new_active)
+    new = new_problem.lay
+    full = []
+    for x in (state.q, state.v, state.a, state.acc):
+        y = np.zeros(body.nq_full)
+        y[old.full_index] = x
+        full.append(y)
+    q, v, a, acc = full
+    started = np.setdiff1d(new.active_modes, old.active_modes, assume_unique=True)
+    if started.size:
+        delta, delta_dot = basis.restart_values(started)
+        rho, rho_d, rho_dd = q[new.rho], v[new.rho], a[new.rho]
+        d0 = body.d + body.r
+        g0 = d0 + body.m + body.r * started[:, None] + np.arange(body.r)
+        q[d0 + started], v[d0 + started] = delta, delta_dot
+        q[g0] = np.outer(delta, rho)
+        v[g0] = np.outer(delta_dot, rho) + np.outer(delta, rho_d)
+        a[g0] = 2 * np.outer(delta_dot, rho_d) + np.outer(delta, rho_dd)     # δ̈ = 0
+        acc[g0] = a[g0]
+    # multipliers: [orthonormality, bilinear per mode, pin, drive]
+    lam_full = np.zeros(old.n_orth + body.m * body.r + problem.n_pin + problem.n_drive)
+    bil = lambda lay: old.n_orth + (body.r * lay.active_modes[:, None] + np.arange(body.r)).ravel()
+    tail = lambda lay: old.n_orth + body.m * body.r + np.arange(problem.n_pin + problem.n_drive)
+    index_old = np.concatenate([np.arange(old.n_orth), bil(old), tail(old)])
+    index_new = np.concatenate([np.arange(new.n_orth), bil(new), tail(new)])
+    lam_full[index_old] = state.lam
+    idx = new.full_index
+    return new_problem, State(state.t, q[idx], v[idx], a[idx], acc[idx], lam_full[index_new],
+                              state.constraint_residual)
 
 
 def print_progress(step, n_steps, t, wall):
