@@ -18,6 +18,9 @@ import numpy as np
 from fncf_exu.errors import SettingsError
 
 ENERGY_MEASURES = ("modal", "seed")
+DEFAULT_THRESHOLD_REL = 1e-3       # chosen by tools/bench_variable_basis.py (README)
+DEFAULT_HYSTERESIS = 10.0
+DEFAULT_DWELL_PERIODS = 1.0
 REACTIVATION_RULES = ("seed", "predictive")
 
 
@@ -72,7 +75,8 @@ class VariableBasis:
     name = "variable"
 
     def __init__(self, n_modes, threshold_abs=None, threshold_rel=None, energy="modal",
-                 reactivation="predictive", dwell_periods=1.0, hysteresis=1.0, dwell_time=0.0):
+                 reactivation="predictive", dwell_periods=DEFAULT_DWELL_PERIODS, hysteresis=DEFAULT_HYSTERESIS,
+                 dwell_time=0.0):
         self.n_modes = n_modes
         self.threshold_abs = _check_threshold("threshold_abs", threshold_abs, relative=False)
         self.threshold_rel = _check_threshold("threshold_rel", threshold_rel, relative=True)

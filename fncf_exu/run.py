@@ -1,15 +1,15 @@
 """Run a scenario with one solver and write ``result.npz``, ``summary.json`` and plots to a folder."""
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from fncf_exu.basis import DEFAULT_DWELL_PERIODS, DEFAULT_HYSTERESIS, DEFAULT_THRESHOLD_REL
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
-DEFAULT_THRESHOLD_REL = 1e-3     # chosen by tools/bench_variable_basis.py, see README
 SCENARIOS = ("rotor-cyclic",)
 
 
@@ -27,8 +27,8 @@ class RunOptions:
     threshold_rel: float = None
     energy: str = "modal"
     reactivation: str = "predictive"
-    hysteresis: float = 10.0
-    dwell_periods: float = 1.0
+    hysteresis: float = DEFAULT_HYSTERESIS
+    dwell_periods: float = DEFAULT_DWELL_PERIODS
     reference: bool = True      # variable basis: also run the fixed basis, for the error and figure2
     rerun: bool = True
     exaggeration: float = 200.0
@@ -199,6 +199,7 @@ def write_outputs(out_dir, arrays, summary, reference=None):
                         title=f"{summary['scenario']} · {summary['solver']} ({summary['form']}, "
                               f"{summary['modes']} modes) · node {summary['probe_node']}")
     if reference is not None:
+        np.savez_compressed(out / "reference.npz", **reference)
         plot_figure2(reference, arrays, out / "figure2.png", probe_node=summary["probe_node"],
                      title=f"{summary['scenario']}, {summary['form']} form, {summary['modes']} modes, "
                            f"threshold_rel={summary.get('threshold_rel')}, error {summary['probe_error_vs_fixed']:.2%}")
