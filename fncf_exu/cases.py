@@ -28,3 +28,19 @@ def rotor_cyclic_system(model, form="auto", geometry=None, drive=None, loads=Non
 def _mesh_of(model):
     from fncf_exu.mesh import TriMesh
     return TriMesh(model.nodes, model.triangles)
+
+
+def rotor_drum_system(model, history, form="auto", drive=None, probe_node=PROBE_NODE):
+    """mbs for rotor-drum: the driven, pinned rotor under a recorded DEM contact history
+    (:class:`fncf_exu.dem_loads.ContactHistory`, body-frame nodal forces per structural step)."""
+    drive = drive or RotorDrive()
+    mbs = fs.MainSystem()
+    body = mbs.AddObject(fs.ObjectFNCF(model, form))
+    mbs.AddConstraint(fs.PinnedReference(body))
+    mbs.AddConstraint(fs.PrescribedRotation(drive, body))
+    if history.nodes.size:
+        mbs.AddLoad(fs.LoadBodyNodalTable(history.nodes, history.t, history.nodal_forces, body))
+    mbs.AddSensor(fs.SensorNodeDeflection(probe_node, body))
+    mbs.Assemble()
+    mbs.drive_function, mbs.probe_node = drive, probe_node
+    return mbs

@@ -12,7 +12,7 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png")
-    run.add_argument("scenario", choices=["rotor-cyclic"])
+    run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum"])
     run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"])
     run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"])
     run.add_argument("--modes", type=int, default=50)
@@ -30,10 +30,13 @@ def _parser():
                      help="variable basis: skip the fixed-basis reference run (no error, no figure2.png)")
     run.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
     run.add_argument("--exaggeration", type=float, default=200.0, help="deformation scale in the rerun scene")
+    run.add_argument("--dem-dt", type=float, default=1e-4, help="rotor-drum: pymunk step; --dt must be a multiple")
+    run.add_argument("--seed", type=int, default=0, help="rotor-drum: initial sphere arrangement")
+    run.add_argument("--scene-rate", type=float, default=60.0, help="scene frames per second of simulated time")
     run.add_argument("--dt", type=float, default=1e-4)
     run.add_argument("--t-end", type=float, default=1.0)
     run.add_argument("--spectral-radius", type=float, default=0.9)
-    run.add_argument("--out", default="out/rotor-cyclic")
+    run.add_argument("--out", default=None, help="output folder (default out/SCENARIO)")
     run.add_argument("--quiet", action="store_true", help="no progress line")
 
     modes = sub.add_parser("modes", help="compute the free-free modes; write modes.npz and modes.png")
@@ -56,18 +59,22 @@ def main(argv=None):
 
 def _run(args):
     from fncf_exu.run import RunOptions, run
+    args.out = args.out or f"out/{args.scenario}"
     options = RunOptions(scenario=args.scenario, solver=args.solver, form=args.form, modes=args.modes,
                          basis=args.basis, dt=args.dt, t_end=args.t_end,
                          spectral_radius=args.spectral_radius, threshold_abs=args.threshold_abs,
                          threshold_rel=args.threshold_rel, energy=args.energy, reactivation=args.reactivation,
                          hysteresis=args.hysteresis, dwell_periods=args.dwell_periods,
                          reference=not args.no_reference, rerun=not args.no_rerun,
-                         exaggeration=args.exaggeration, progress=not args.quiet)
+                         exaggeration=args.exaggeration, dem_dt=args.dem_dt, seed=args.seed,
+                         scene_rate=args.scene_rate, progress=not args.quiet)
     _, summary = run(options, args.out)
     keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
-            "max_constraint_residual", "probe_deflection_max", "probe_error_vs_fixed", "reference_wall_time_s")
+            "max_constraint_residual", "probe_deflection_max", "probe_error_vs_fixed", "reference_wall_time_s",
+            "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
-    files = [f for f in ("result.npz", "summary.json", "deflection.png", "figure2.png", "recording.rrd")
+    files = [f for f in ("result.npz", "summary.json", "deflection.png", "figure2.png", "recording.rrd",
+                         "contact_force.npz", "scene.png")
              if (Path(args.out) / f).exists()]
     print(f"wrote {', '.join(files)} in {args.out}")
     return 0

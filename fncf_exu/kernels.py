@@ -224,7 +224,11 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
         lam_new[:] = lam
         P[:, :] = 0.0
         for j in range(nl):
-            P += load_table[i, j] * load_patterns[j]
+            value = load_table[i, j]
+            if value != 0.0:                  # most DEM patterns are idle at any step
+                for row in range(nq):
+                    for c in range(r):
+                        P[row, c] += value * load_patterns[j, row, c]
         step_floats[4] = theta_table[i]
         status, its, norms = newton_step(a_new, lam_new, q_base, acc_base, mass, kdiag, P, Jinv, pairs, px, py,
                                          step_ints, step_floats)
@@ -268,7 +272,8 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
         for mode in range(m):
             f = 0.0
             for j in range(nl):
-                f += load_table[i, j] * modal_patterns[j, mode]
+                if load_table[i, j] != 0.0:
+                    f += load_table[i, j] * modal_patterns[j, mode]
             for c in range(r):
                 f -= q[d + c] * inertia[mode * r + c]
             predicted = 0.5 * f * f / (omega[mode] * omega[mode])

@@ -104,3 +104,59 @@ def rotor_cyclic_loads(mesh, geometry, F0=10.0, frequency=20.0, outer_fraction=0
         loads.append(NodalLoad(nodes, np.full(nodes.size, 1.0 / nodes.size), -e_t,
                                CyclicForce(F0, frequency, j)))
     return loads
+
+
+class ContactMapper:
+    """Maps point forces on the rotor's surface onto its boundary nodes, conserving the resultant force
+    and the moment about the reference point (the origin) exactly.
+
+    A force f at p goes to the nearest boundary edge (i, j): linear edge shape functions at the
+    projection p* give (1−s) f and s f; the moment (p − p*) × f that the projection misses is put back
+    as a couple ±ΔM e⊥/|e|² on the same two nodes.
+
+    >>> import numpy as np
+    >>> nodes = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    >>> mapper = ContactMapper(nodes, [(0, 1), (1, 2), (2, 0)])
+    >>> idx, f = mapper.map(np.array([[0.25, -0.01]]), np.array([[0.0, 2.0]]))
+    >>> np.allclose(f.sum(axis=0), [0.0, 2.0])
+    True
+    >>> bool(np.isclose((nodes[idx, 0] * f[:, 1] - nodes[idx, 1] * f[:, 0]).sum(), 0.25 * 2.0))
+    True
+    """
+
+    def __init__(self, nodes, boundary_edges):
+        self.nodes = np.asarray(nodes, dtype=float)
+        edges = np.asarray(boundary_edges, dtype=int)
+        self.i, self.j = edges[:, 0], edges[:, 1]
+        self.a = self.nodes[self.i]
+        self.e = self.nodes[self.j] - self.a
+        self.e2 = np.einsum("kc,kc->k", self.e, self.e)
+        if np.any(self.e2 <= 0):
+            raise LoadError(f"boundary edge {int(np.argmin(self.e2))} has zero length")
+        self.boundary_nodes = np.unique(edges)
+
+    def map(self, points, forces):
+        """(nodes (2k,), nodal forces (2k, 2)) for body-frame contact ``points`` and ``forces`` (k, 2)."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        forces = np.asarray(forces, dtype=float).reshape(-1, 2)
+        if not (np.all(np.isfinite(points)) and np.all(np.isfinite(forces))):
+            raise LoadError("contact points or forces are not finite")
+        rel = points[:, None, :] - self.a[None, :, :]                           # (k, edges, 2)
+        s = np.clip(np.einsum("pkc,kc->pk", rel, self.e) / self.e2, 0.0, 1.0)
+        gap = rel - s[..., None] * self.e
+        edge = np.argmin(np.einsum("pkc,pkc->pk", gap, gap), axis=1)
+        s = s[np.arange(points.shape[0]), edge]
+        e, e2 = self.e[edge], self.e2[edge]
+        projected = self.a[edge] + s[:, None] * e
+        d = points - projected
+        missing = d[:, 0] * forces[:, 1] - d[:, 1] * forces[:, 0]              # (p − p*) × f
+        couple = (missing / e2)[:, None] * np.column_stack([-e[:, 1], e[:, 0]])
+        f_i = (1.0 - s)[:, None] * forces - couple
+        f_j = s[:, None] * forces + couple
+        return np.concatenate([self.i[edge], self.j[edge]]), np.concatenate([f_i, f_j])
+
+    def accumulate(self, points, forces, out):
+        """Add the mapped forces into ``out`` (n_nodes, 2)."""
+        nodes, nodal = self.map(points, forces)
+        np.add.at(out, nodes, nodal)
+        return out

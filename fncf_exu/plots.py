@@ -93,3 +93,40 @@ def plot_figure2(fixed, variable, path, probe_node=430, title=""):
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_scene(model, frames, delta, drum_radius, sphere_radius, path, exaggeration=200.0, arrow_scale=2e-3):
+    """Frames of the drum (first and last by default): spheres, deformed rotor, contact force arrows."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Circle
+    from fncf_exu.recording import boundary_loops
+
+    loops = boundary_loops(model.triangles)
+    modes = model.mode_vectors()
+    fig, axes = plt.subplots(1, len(frames), figsize=(5.2 * len(frames), 5.2), squeeze=False)
+    for ax, frame in zip(axes[0], frames):
+        u = np.tensordot(delta[frame["step"]], modes, axes=1)
+        c, s = np.cos(frame["angle"]), np.sin(frame["angle"])
+        world = (model.nodes + exaggeration * u) @ np.array([[c, s], [-s, c]])
+        ax.add_patch(Circle((0, 0), drum_radius, fill=False, lw=1.5, color="0.4"))
+        ax.add_collection(PatchCollection([Circle(p, sphere_radius) for p in frame["spheres"]],
+                                          facecolor="#4a6fb5", edgecolor="k", lw=0.3))
+        for loop in loops:
+            ax.plot(*world[loop].T, color="k", lw=0.8)
+        if len(frame["points"]):
+            ax.quiver(*frame["points"].T, *(arrow_scale * frame["forces"]).T, angles="xy", scale_units="xy", scale=1,
+                      color="#d23c28", width=0.004)
+        ax.set_aspect("equal")
+        ax.set_xlim(-1.05 * drum_radius, 1.05 * drum_radius)
+        ax.set_ylim(-1.05 * drum_radius, 1.05 * drum_radius)
+        ax.set_title(f"t = {frame['t']:.3f} s, {len(frame['points'])} rotor contacts "
+                     f"(deformation ×{exaggeration:g}, arrows {arrow_scale * 1e3:g} mm/N)", fontsize=8)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path

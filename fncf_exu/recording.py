@@ -8,6 +8,7 @@ import time
 import numpy as np
 
 TIMELINE = "sim_time"
+ARROW_SCALE = 2e-3      # m per N for the contact force arrows
 
 
 def boundary_loops(triangles):
@@ -56,13 +57,15 @@ def blueprint(n_modes):
 
 
 def write_recording(path, arrays, model, delta, angles, exaggeration=200.0, scene_rate=60.0, series_rate=2000.0,
-                    application_id="fncf-exu", recording_id=None):
+                    application_id="fncf-exu", recording_id=None, drum=None):
     """Write ``path`` (.rrd) from a run's arrays; returns the seconds spent.
 
     Per-mode energies are sampled at ``series_rate`` per second of simulated time (every step when
     the step is coarser); probe deflection, flexible energy and the constraint residual at every
     step; the active mask and count exactly, at their change points (held values); the rotor
-    outline, from ``delta`` (N, m) and the frame ``angles`` (N,), at ``scene_rate``.
+    outline, from ``delta`` (N, m) and the frame ``angles`` (N,), at ``scene_rate``. ``drum`` (rotor-drum)
+    = {"radius", "sphere_radius", "frames"}: the drum wall, the spheres and the contact force arrows
+    are drawn at the DEM snapshots in ``frames``.
     """
     import rerun as rr
 
@@ -96,7 +99,12 @@ def write_recording(path, arrays, model, delta, angles, exaggeration=200.0, scen
     probe = arrays.get("probe_node")
     outline = np.concatenate(loops + ([np.array([int(probe)])] if probe is not None else []))
     modes = model.mode_vectors()[:, outline, :]          # (m, k, 2), outline nodes only
-    frames = _frame_indices(t, scene_rate)
+    frames = _frame_indices(t, scene_rate) if drum is None else [f["step"] for f in drum["frames"]]
+    if drum is not None:
+        by_step = {f["step"]: f for f in drum["frames"]}
+        phi = np.linspace(0, 2 * np.pi, 257)
+        rec.log("scene/drum", rr.LineStrips2D([drum["radius"] * np.column_stack([np.cos(phi), np.sin(phi)])],
+                                              radii=0.001, colors=[120, 120, 120]), static=True)
     splits = np.cumsum([len(loop) for loop in loops])[:-1]
     for i in frames:
         c, s = np.cos(angles[i]), np.sin(angles[i])
@@ -107,6 +115,11 @@ def write_recording(path, arrays, model, delta, angles, exaggeration=200.0, scen
         rec.log("scene/rotor", rr.LineStrips2D(strips, radii=0.0004))
         if probe is not None:
             rec.log("scene/probe", rr.Points2D(world[-1:], radii=0.002))
+        if drum is not None:
+            frame = by_step[i]
+            rec.log("scene/spheres", rr.Points2D(frame["spheres"], radii=drum["sphere_radius"], colors=[70, 110, 190]))
+            rec.log("scene/contact_forces", rr.Arrows2D(origins=frame["points"], vectors=frame["forces"] * ARROW_SCALE,
+                                                        colors=[220, 60, 40]))
     rec.flush()
     return time.perf_counter() - start
 

@@ -10,7 +10,7 @@ from fncf_exu.basis import DEFAULT_DWELL_PERIODS, DEFAULT_HYSTERESIS, DEFAULT_TH
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
-SCENARIOS = ("rotor-cyclic",)
+SCENARIOS = ("rotor-cyclic", "rotor-drum")
 
 
 @dataclass
@@ -33,6 +33,8 @@ class RunOptions:
     rerun: bool = True
     exaggeration: float = 200.0
     scene_rate: float = 60.0
+    dem_dt: float = 1e-4
+    seed: int = 0
     progress: bool = True
 
     def validate(self):
@@ -42,6 +44,8 @@ class RunOptions:
             raise SettingsError(f"unknown solver {self.solver!r}; choose one of {', '.join(SOLVERS)}")
         if self.basis not in ("fixed", "variable"):
             raise SettingsError(f"unknown basis {self.basis!r}; choose 'fixed' or 'variable'")
+        if self.scenario == "rotor-drum" and self.solver == "exudyn-fncf":
+            raise SettingsError("rotor-drum runs with --solver fncf or exudyn-ffrf")
         if self.basis == "variable" and self.solver != "fncf":
             raise SettingsError(f"--basis variable needs --solver fncf, got {self.solver!r} (Exudyn's bodies keep "
                                 f"a fixed basis)")
@@ -93,9 +97,22 @@ def run(options, out_dir=None):
 
     settings = time_step_settings(options.dt, options.t_end)
     settings.timeIntegration.generalizedAlpha.spectralRadius = options.spectral_radius
-    mbs = rotor_cyclic_system(model, options.form)
-    form = mbs.form if options.solver != "exudyn-ffrf" else "ffrf"
     progress = print_progress if options.progress else None
+    history = scene = None
+    if options.scenario == "rotor-drum":
+        history, scene = _drum_history(options, progress)
+        if out_dir is not None:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            history.save(Path(out_dir) / "contact_force.npz")
+        from fncf_exu.cases import rotor_drum_system
+
+        def make_system(form):
+            return rotor_drum_system(model, history, form)
+    else:
+        def make_system(form):
+            return rotor_cyclic_system(model, form)
+    mbs = make_system(options.form)
+    form = mbs.form if options.solver != "exudyn-ffrf" else "ffrf"
     error = None
     delta = angles = None
     basis_info = {}
@@ -112,7 +129,7 @@ def run(options, out_dir=None):
         angles = np.array([mbs.drive_function.angle(t) for t in arrays["t"]])
         basis_info = {k: info.get(k) for k in ("reactivations", "deactivations", "discarded_energy", "discard_bound")}
         if options.basis == "variable" and options.reference and error is None:
-            fixed = SolveDynamic(rotor_cyclic_system(model, options.form), time_step_settings(options.dt, options.t_end))
+            fixed = SolveDynamic(make_system(options.form), time_step_settings(options.dt, options.t_end))
             reference = _fncf_arrays(fixed)
             basis_info["reference_wall_time_s"] = fixed.info["wall_time_s"]
             basis_info["probe_error_vs_fixed"] = relative_rms(arrays["probe_deflection"], reference["probe_deflection"])
@@ -123,7 +140,12 @@ def run(options, out_dir=None):
         arrays, info = _exudyn_arrays(out, model), out
     else:
         from fncf_exu.exudyn_bridge import run_exudyn_ffrf
-        out = run_exudyn_ffrf(model, mbs.drive_function, mbs.load_list, PROBE_NODE, options.dt, options.t_end,
+        if history is not None:
+            from fncf_exu.dem_loads import replay_loads
+            loads = replay_loads(history)
+        else:
+            loads = mbs.load_list
+        out = run_exudyn_ffrf(model, mbs.drive_function, loads, PROBE_NODE, options.dt, options.t_end,
                               spectral_radius=options.spectral_radius)
         setup_time = setup_modes + out["setup_time_s"]
         arrays, info = _exudyn_arrays(out, model), out
@@ -147,6 +169,7 @@ def run(options, out_dir=None):
             "dwell_periods": options.dwell_periods} if options.basis == "variable" else {}),
         "frequencies_hz_first": [float(f) for f in model.frequencies_hz[:3]],
         "completed": error is None,
+        **(_drum_summary(history, info) if history is not None else {}),
         "versions": versions(),
     }
     if error is not None:
@@ -155,14 +178,49 @@ def run(options, out_dir=None):
         write_outputs(out_dir, arrays, summary, reference)
         if options.rerun:
             from fncf_exu.recording import write_recording
+            drum = None
+            if history is not None and delta is not None:
+                from fncf_exu.dem import DrumSettings
+                ds = DrumSettings()
+                drum = {"radius": ds.drum_radius, "sphere_radius": ds.sphere_radius,
+                        "frames": [f for f in scene if f["step"] < delta.shape[0]]}
             seconds = write_recording(Path(out_dir) / "recording.rrd", {**arrays, "probe_node": PROBE_NODE}, model,
                                       delta, angles, exaggeration=options.exaggeration,
-                                      scene_rate=options.scene_rate, recording_id=f"{options.scenario}-{options.solver}")
+                                      scene_rate=options.scene_rate, recording_id=f"{options.scenario}-{options.solver}",
+                                      drum=drum)
             summary["recording_time_s"] = seconds
             (Path(out_dir) / "summary.json").write_text(json.dumps(summary, indent=2))
+    if out_dir is not None and history is not None and delta is not None and scene:
+        from fncf_exu.dem import DrumSettings
+        from fncf_exu.plots import plot_scene
+        ds = DrumSettings()
+        shown = [scene[0], min(scene, key=lambda f: abs(f["t"] - min(0.8, options.t_end)))]
+        plot_scene(model, shown, delta, ds.drum_radius, ds.sphere_radius, Path(out_dir) / "scene.png",
+                   exaggeration=options.exaggeration)
     if error is not None:
         raise error
     return arrays, summary
+
+
+def _drum_history(options, progress):
+    """Run the pymunk drum once on the structural grid (one-way coupling)."""
+    from fncf_exu.dem import DrumDEM, DrumSettings
+    from fncf_exu.dem_loads import contact_history
+    from fncf_exu.mesh import rotor_mesh
+    dem = DrumDEM(DrumSettings(dem_dt=options.dem_dt, seed=options.seed))
+    frames = []
+    history = contact_history(dem, rotor_mesh(), options.dt, options.t_end, progress=progress,
+                              frame_rate=options.scene_rate, frames=frames)
+    return history, frames
+
+
+def _drum_summary(history, info):
+    """Cost split: wall_time_s becomes the whole loop, DEM and coupling included."""
+    structure = float(info["wall_time_s"])
+    return {"dem_wall_time_s": history.dem_wall_time_s, "coupling_wall_time_s": history.coupling_wall_time_s,
+            "structure_wall_time_s": structure, "mean_contacts": float(np.mean(history.n_contacts)),
+            "dem_steps": history.dem_steps,
+            "wall_time_s": structure + history.dem_wall_time_s + history.coupling_wall_time_s}
 
 
 def _nanmax(x):

@@ -99,9 +99,72 @@ class PrescribedRotation:
 
 @dataclass(eq=False)
 class LoadBodyNodal:
-    """A body-frame :class:`~fncf_exu.loads.NodalLoad`."""
+    """A body-frame :class:`~fncf_exu.loads.NodalLoad` (one magnitude, a fixed nodal pattern)."""
     load: object
     body: int = 0
+
+    # Every load item offers unit patterns and their magnitudes: Q(t) = Σ_j value_j(t) · pattern_j ρ.
+    @property
+    def nodes(self):
+        return self.load.nodes
+
+    def unit_forces(self):
+        """[(nodes, (k, 2) body-frame forces)] per unit magnitude, one entry per pattern."""
+        return [(self.load.nodes, self.load.weights[:, None] * self.load.direction)]
+
+    def values(self, t):
+        return [self.load.value(t)]
+
+    def table(self, times):
+        """(N, patterns) magnitudes on a time grid; non-finite entries are reported by the caller."""
+        return np.array([[self.load.magnitude(t)] for t in times], dtype=float).reshape(len(times), 1)
+
+    def describe(self, j):
+        return f"load on nodes {self.load.nodes.tolist()}"
+
+
+@dataclass(eq=False)
+class LoadBodyNodalTable:
+    """Body-frame nodal forces given per step: ``forces[i]`` (k, 2) act on ``nodes`` during step i, the
+    step that ends at ``times[i]`` (e.g. DEM contact forces averaged over the structural step)."""
+    nodes: np.ndarray
+    times: np.ndarray
+    forces: np.ndarray
+    body: int = 0
+
+    def __post_init__(self):
+        self.nodes = np.asarray(self.nodes, dtype=int)
+        self.times = np.asarray(self.times, dtype=float)
+        self.forces = np.asarray(self.forces, dtype=float)
+        if self.forces.shape != (self.times.size, self.nodes.size, 2):
+            raise LoadError(f"forces must have shape (steps, nodes, 2) = ({self.times.size}, {self.nodes.size}, 2), "
+                            f"got {self.forces.shape}")
+
+    def unit_forces(self):
+        out = []
+        for node in self.nodes:
+            for axis in range(2):
+                unit = np.zeros((1, 2))
+                unit[0, axis] = 1.0
+                out.append((np.array([node]), unit))
+        return out
+
+    def _row(self, t):
+        i = int(np.searchsorted(self.times, t - 1e-9 * max(1.0, abs(t))))
+        if i >= self.times.size or abs(self.times[i] - t) > 1e-9 * max(1.0, abs(t)):
+            raise LoadError(f"tabulated load has no step ending at t={t!r} "
+                            f"(steps end at {self.times[0]!r} … {self.times[-1]!r})")
+        return i
+
+    def values(self, t):
+        return self.forces[self._row(t)].ravel()
+
+    def table(self, times):
+        rows = [self._row(t) for t in times]
+        return self.forces[rows].reshape(len(times), -1)
+
+    def describe(self, j):
+        return f"tabulated load on node {int(self.nodes[j // 2])}"
 
 
 @dataclass(eq=False)
@@ -133,7 +196,7 @@ class MainSystem:
         return len(self.constraints) - 1
 
     def AddLoad(self, item):
-        nodes = item.load.nodes
+        nodes = item.nodes
         n = self.objects[item.body].model.n_nodes
         if nodes.min() < 0 or nodes.max() >= n:
             raise LoadError(f"load refers to node {int(nodes.max() if nodes.max() >= n else nodes.min())}, "
@@ -164,7 +227,7 @@ class MainSystem:
     def load_values(self, t):
         """Magnitudes of every load at t, evaluated once per t for all active sets."""
         if self._load_values_t != t:
-            self._load_values = np.array([item.load.value(t) for item in self.loads])
+            self._load_values = np.array([v for item in self.loads for v in item.values(t)], dtype=float)
             self._load_values_t = t
         return self._load_values
 
@@ -198,12 +261,12 @@ class AssembledProblem:
         cache = getattr(lay, "load_patterns", {})
         key = id(mbs)
         if key not in cache:
-            cache[key] = np.array([self.body.body_load_matrix(lay, item.load.nodes,
-                                                              item.load.weights[:, None] * item.load.direction)
-                                   for item in mbs.loads]).reshape(len(mbs.loads), lay.nq, self.body.r)
+            units = [u for item in mbs.loads for u in item.unit_forces()]
+            cache[key] = np.array([self.body.body_load_matrix(lay, nodes, forces) for nodes, forces in units]
+                                  ).reshape(len(units), lay.nq, self.body.r)
             lay.load_patterns = cache
         self.load_patterns = cache[key]
-        self._patterns_flat = self.load_patterns.reshape(len(mbs.loads), lay.nq * self.body.r)
+        self._patterns_flat = self.load_patterns.reshape(self.load_patterns.shape[0], lay.nq * self.body.r)
         self._load_t = None
         self._rotating_pairs()
 
@@ -248,9 +311,10 @@ class AssembledProblem:
         body, lay = self.body, self.lay
         patterns = self.mbs.__dict__.get("_modal_load_patterns")
         if patterns is None:
-            patterns = np.array([item.load.weights @ (body.model.mode_vectors()[:, item.load.nodes, :]
-                                                       @ item.load.direction).T for item in self.mbs.loads])
-            self.mbs._modal_load_patterns = patterns.reshape(len(self.mbs.loads), body.m)
+            modes = body.model.mode_vectors()
+            units = [u for item in self.mbs.loads for u in item.unit_forces()]
+            patterns = np.array([np.einsum("mkc,kc->m", modes[:, nodes, :], forces) for nodes, forces in units])
+            self.mbs._modal_load_patterns = patterns.reshape(len(units), body.m)
             patterns = self.mbs._modal_load_patterns
         values = self.mbs.load_values(t)
         f = values @ patterns if values.size else np.zeros(body.m)
@@ -266,7 +330,7 @@ class AssembledProblem:
             return np.zeros(self.body.m)
         self.modal_load(t, None)
         values = self.mbs.load_values(t)
-        values_previous = np.array([item.load.value(t_previous) for item in self.mbs.loads])
+        values_previous = np.array([v for item in self.mbs.loads for v in item.values(t_previous)], dtype=float)
         return (values - values_previous) @ self.mbs._modal_load_patterns / (t - t_previous)
 
     def drive_angle(self, t):
@@ -486,16 +550,16 @@ def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, pr
 def _tabulate(mbs, times):
     """Load magnitudes (N, n_loads) and drive angles (N,) on the step grid; the first non-finite load
     ends the run there (the steps before it are still computed and kept)."""
-    loads = np.empty((times.size, len(mbs.loads)))
-    for j, item in enumerate(mbs.loads):
-        loads[:, j] = [item.load.magnitude(t) for t in times]
+    tables = [item.table(times) for item in mbs.loads]
+    loads = np.concatenate(tables, axis=1) if tables else np.zeros((times.size, 0))
+    owners = [(item, j) for item, table in zip(mbs.loads, tables) for j in range(table.shape[1])]
     bad = np.flatnonzero(~np.all(np.isfinite(loads), axis=1))
     error = None
     if bad.size:
         i = int(bad[0])
         j = int(np.flatnonzero(~np.isfinite(loads[i]))[0])
-        error = LoadError(f"load on nodes {mbs.loads[j].load.nodes.tolist()} is not finite at "
-                          f"t={float(times[i])!r}: {float(loads[i, j])!r}")
+        item, local = owners[j]
+        error = LoadError(f"{item.describe(local)} is not finite at t={float(times[i])!r}: {float(loads[i, j])!r}")
     theta = np.array([mbs.drive.angle(t) for t in times]) if mbs.drive else np.zeros(times.size)
     return SimpleNamespace(loads=loads, theta=theta, n_valid=int(bad[0]) if bad.size else times.size, error=error)
 
