@@ -166,6 +166,15 @@ class VariableBasis:
     def dwell_until(self):
         return self._dwell_until
 
+    def state(self):
+        """The basis' memory, for checkpoints (JSON-able)."""
+        return {"reactivations": self.reactivations, "events": self.events, "dwell_until": self._dwell_until.tolist()}
+
+    def restore(self, state):
+        self.reactivations = int(state["reactivations"])
+        self.events = [tuple(e) for e in state["events"]]
+        self._dwell_until[:] = state["dwell_until"]
+
     def restart_values(self, modes):
         """(δ, δ̇) for newly activated modes: quasi-static for the predictive rule, zero for the seed's."""
         values = [self._restart.get(int(k), (0.0, 0.0)) for k in modes]

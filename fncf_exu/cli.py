@@ -33,6 +33,10 @@ def _parser():
     run.add_argument("--dem-dt", type=float, default=1e-4, help="rotor-drum: pymunk step; --dt must be a multiple")
     run.add_argument("--seed", type=int, default=0, help="rotor-drum: initial sphere arrangement")
     run.add_argument("--scene-rate", type=float, default=60.0, help="scene frames per second of simulated time")
+    run.add_argument("--checkpoint-every", type=float, default=0.0,
+                     help="write DIR/checkpoint.npz every this many seconds of simulated time")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the run in --out DIR from its last checkpoint, with its saved options")
     run.add_argument("--dt", type=float, default=1e-4)
     run.add_argument("--t-end", type=float, default=1.0)
     run.add_argument("--spectral-radius", type=float, default=0.9)
@@ -67,8 +71,9 @@ def _run(args):
                          hysteresis=args.hysteresis, dwell_periods=args.dwell_periods,
                          reference=not args.no_reference, rerun=not args.no_rerun,
                          exaggeration=args.exaggeration, dem_dt=args.dem_dt, seed=args.seed,
-                         scene_rate=args.scene_rate, progress=not args.quiet)
-    _, summary = run(options, args.out)
+                         scene_rate=args.scene_rate, checkpoint_every=args.checkpoint_every,
+                         progress=not args.quiet)
+    _, summary = run(options, args.out, resume=args.resume)
     keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
             "max_constraint_residual", "probe_deflection_max", "probe_error_vs_fixed", "reference_wall_time_s",
             "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts")

@@ -1,7 +1,7 @@
 """Run a scenario with one solver and write ``result.npz``, ``summary.json`` and plots to a folder."""
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +35,7 @@ class RunOptions:
     scene_rate: float = 60.0
     dem_dt: float = 1e-4
     seed: int = 0
+    checkpoint_every: float = 0.0   # seconds of simulated time; checkpoints go to DIR/checkpoint.npz
     progress: bool = True
 
     def validate(self):
@@ -68,6 +69,14 @@ class RunOptions:
                              hysteresis=self.hysteresis)
 
 
+def load_options(out_dir):
+    """The RunOptions a run in ``out_dir`` was started with."""
+    path = Path(out_dir) / "options.json"
+    if not path.exists():
+        raise SettingsError(f"nothing to resume: {str(path)!r} does not exist")
+    return RunOptions(**json.loads(path.read_text()))
+
+
 def versions():
     import importlib.metadata as md
     out = {}
@@ -79,15 +88,21 @@ def versions():
     return out
 
 
-def run(options, out_dir=None):
+def run(options, out_dir=None, resume=False):
     """Run one case; returns (arrays, summary). Writes outputs when ``out_dir`` is given.
 
-    A solver failure still writes the steps completed before it, then re-raises.
+    A solver failure still writes the steps completed before it, then re-raises. ``resume`` continues
+    from ``out_dir/checkpoint.npz`` with the options saved in ``out_dir/options.json``.
     """
     from fncf_exu.fe import rotor_modal_model
     from fncf_exu.mesh import PROBE_NODE
 
+    if resume:
+        options = load_options(out_dir)
     options.validate()
+    if out_dir is not None:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "options.json").write_text(json.dumps(asdict(options), indent=2))
     setup_start = time.perf_counter()
     model = rotor_modal_model(options.modes)
     setup_modes = time.perf_counter() - setup_start
@@ -97,12 +112,22 @@ def run(options, out_dir=None):
 
     settings = time_step_settings(options.dt, options.t_end)
     settings.timeIntegration.generalizedAlpha.spectralRadius = options.spectral_radius
+    if options.checkpoint_every:
+        if out_dir is None:
+            raise SettingsError("checkpoints need an output folder")
+        settings.checkpointEvery = options.checkpoint_every
+        settings.checkpointFile = str(Path(out_dir) / "checkpoint.npz")
+    checkpoint = Path(out_dir) / "checkpoint.npz" if resume else None
+    if resume and not checkpoint.exists():
+        raise SettingsError(f"nothing to resume: {str(checkpoint)!r} does not exist")
     progress = print_progress if options.progress else None
     history = scene = None
-    if options.scenario == "rotor-drum":
+    if options.scenario == "rotor-drum" and resume:
+        from fncf_exu.dem_loads import ContactHistory
+        history, scene = ContactHistory.load(Path(out_dir) / "contact_force.npz"), []
+    elif options.scenario == "rotor-drum":
         history, scene = _drum_history(options, progress)
         if out_dir is not None:
-            Path(out_dir).mkdir(parents=True, exist_ok=True)
             history.save(Path(out_dir) / "contact_force.npz")
         from fncf_exu.cases import rotor_drum_system
 
@@ -120,7 +145,7 @@ def run(options, out_dir=None):
     if options.solver == "fncf":
         setup_time = setup_modes + time.perf_counter() - settings_start
         try:
-            result = SolveDynamic(mbs, settings, basis=options.make_basis(), progress=progress)
+            result = SolveDynamic(mbs, settings, basis=options.make_basis(), progress=progress, resume=checkpoint)
         except (SolverDivergenceError, LoadError) as err:
             result, error = err.partial_result, err
         arrays = _fncf_arrays(result)

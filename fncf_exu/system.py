@@ -52,6 +52,8 @@ class SimulationSettings:
     timeIntegration: TimeIntegrationSettings = field(default_factory=TimeIntegrationSettings)
     factorizationCacheSize: int = 64
     engine: str = "numba"          # "numpy": the reference Newton loop in Python
+    checkpointEvery: float = 0.0   # seconds of simulated time between checkpoints (0: none)
+    checkpointFile: str = None
 
 
 def time_step_settings(dt, t_end, t_start=0.0):
@@ -491,10 +493,12 @@ class Result:
                 "constraint_residual": self.constraint_residual[:k]}
 
 
-def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None):
+def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume=None):
     """Integrate ``mbs`` with index-3 generalized-α. Returns a :class:`Result`.
 
-    On a solver failure or a non-finite load, the raised error carries ``partial_result``.
+    On a solver failure or a non-finite load, the raised error carries ``partial_result``. With
+    ``settings.checkpointEvery`` > 0 the state and the records so far go to ``settings.checkpointFile``
+    every that many seconds of simulated time; ``resume`` (such a file) continues a run from it.
     """
     settings = simulationSettings or SimulationSettings()
     ti = settings.timeIntegration
@@ -508,11 +512,15 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None):
     n_steps, h, t0 = ti.numberOfSteps, ti.stepSize, ti.startTime
     result = Result(n_steps, body, [sensor.node for sensor in mbs.sensors])
     obj = mbs.objects[0]
+    checkpoints = Checkpoints(settings, mbs, n_steps, h)
 
-    active = basis.initial_active()
-    problem = mbs.problem(active)
-    q0, v0 = problem.initial_coordinates(t0, obj.initialModalCoordinates, obj.initialModalVelocities)
-    state = solver.initial_state(problem, t0, q0, v0)
+    if resume is None:
+        start = 0
+        problem = mbs.problem(basis.initial_active())
+        q0, v0 = problem.initial_coordinates(t0, obj.initialModalCoordinates, obj.initialModalVelocities)
+        state = solver.initial_state(problem, t0, q0, v0)
+    else:
+        start, problem, state = checkpoints.restore(resume, result, basis, t0)
     if solver.engine == "numba":
         from fncf_exu.kernels import warm_up
         warm_up()
@@ -523,26 +531,90 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None):
     wall_start = time.perf_counter()
     try:
         if compiled:
-            _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start)
+            _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start,
+                          start, checkpoints)
         else:
-            _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, progress, wall_start)
+            _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, progress, wall_start,
+                          start, checkpoints)
     except (SolverDivergenceError, LoadError) as err:
         result.info = _info(solver, basis, time.perf_counter() - wall_start)
         err.partial_result = result
         raise
     result.info = _info(solver, basis, time.perf_counter() - wall_start)
+    result.info["resumed_from_step"] = start
     return result
 
 
-def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, progress, wall_start):
+class Checkpoints:
+    """Writes and reads the state of a run: the integrator state, the active set, the basis' memory and
+    every record so far, in one .npz (written to a temporary name, then renamed)."""
+
+    def __init__(self, settings, mbs, n_steps, h):
+        every = settings.checkpointEvery
+        if not (np.isfinite(every) and every >= 0):
+            raise SettingsError(f"checkpointEvery must be finite and >= 0 s, got {every!r}")
+        if every > 0 and not settings.checkpointFile:
+            raise SettingsError("checkpointEvery > 0 needs settings.checkpointFile")
+        self.path = settings.checkpointFile
+        self.every_steps = max(1, int(round(every / h))) if every > 0 else None
+        self.mbs, self.n_steps, self.h = mbs, n_steps, h
+        self.last = 0
+
+    def due(self, completed):
+        return self.every_steps is not None and completed - self.last >= self.every_steps and completed < self.n_steps
+
+    def save(self, completed, problem, state, result, basis):
+        import json
+        import os
+        k = completed
+        meta = {"n_steps": self.n_steps, "h": self.h, "modes": int(self.mbs.body.m), "form": self.mbs.form,
+                "completed": k, "basis": basis.state() if hasattr(basis, "state") else {}}
+        tmp = str(self.path) + ".tmp.npz"
+        np.savez(tmp, q=state.q, v=state.v, a=state.a, acc=state.acc, lam=state.lam, active=problem.active_modes,
+                 t=result.t[:k], delta=result.delta[:k], delta_dot=result.delta_dot[:k],
+                 active_modes=result.active_modes[:k], constraint_residual=result.constraint_residual[:k],
+                 selection_energy=(result.selection_energy[:k] if result.selection_energy is not None
+                                   else np.zeros((0, self.mbs.body.m))), meta=json.dumps(meta))
+        os.replace(tmp, self.path)
+        self.last = k
+
+    def restore(self, path, result, basis, t0):
+        import json
+        data = np.load(path)
+        meta = json.loads(str(data["meta"]))
+        mine = {"n_steps": self.n_steps, "modes": int(self.mbs.body.m), "form": self.mbs.form}
+        for key, value in mine.items():
+            if meta[key] != value:
+                raise SettingsError(f"checkpoint {str(path)!r} has {key}={meta[key]!r}, this run has {value!r}")
+        if not np.isclose(meta["h"], self.h, rtol=1e-12):
+            raise SettingsError(f"checkpoint {str(path)!r} has step {meta['h']!r}, this run has {self.h!r}")
+        k = int(meta["completed"])
+        for name in ("t", "delta", "delta_dot", "active_modes", "constraint_residual"):
+            getattr(result, name)[:k] = data[name]
+        if data["selection_energy"].shape[0]:
+            result.selection_energy = np.zeros_like(result.delta)
+            result.selection_energy[:k] = data["selection_energy"]
+        result.completed = k
+        if hasattr(basis, "restore"):
+            basis.restore(meta["basis"])
+        problem = self.mbs.problem(data["active"])
+        state = State(t0 + k * self.h, data["q"], data["v"], data["a"], data["acc"], data["lam"])
+        self.last = k
+        return k, problem, state
+
+
+def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, progress, wall_start, start,
+                  checkpoints):
     """One Python-level step at a time (the numpy engine, the seed energy measure)."""
     report_every = max(1, n_steps // 20)
-    for step in range(1, n_steps + 1):
+    for step in range(start + 1, n_steps + 1):
         state = solver.step(problem, state, h, step, t1=t0 + step * h)
         _record(result, step - 1, mbs, problem, state, basis)
         new_active = basis.select(state, problem, result, step - 1)
         if new_active is not problem.active_modes:
             problem, state = _change_active_set(mbs, problem, state, new_active, basis)
+        if checkpoints.due(step):
+            checkpoints.save(step, problem, state, result, basis)
         if progress and step % report_every == 0:
             progress(step, n_steps, state.t, time.perf_counter() - wall_start)
 
@@ -567,21 +639,26 @@ def _tabulate(mbs, times):
 _RULES = {None: 0, "predictive": 1, "seed": 2}
 
 
-def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start):
+def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start, start,
+                  checkpoints):
     """Stretches of steps in one compiled call; back in Python only where the basis may change its
     active set, where the iteration matrix needs refreshing, and for progress reports."""
     from fncf_exu import kernels
     n_steps = times.size
     result.t[:] = times
-    result.selection_energy = np.zeros_like(result.delta)
+    if result.selection_energy is None:
+        result.selection_energy = np.zeros_like(result.delta)
     q, v, a, acc, lam = (np.array(x, dtype=float) for x in (state.q, state.v, state.a, state.acc, state.lam))
     rule = _RULES[getattr(basis, "reactivation", None)]
-    selection = np.array([rule, getattr(basis, "threshold_abs", 0.0), getattr(basis, "threshold_rel", 0.0), np.inf,
-                          getattr(basis, "hysteresis", 1.0)])
+    previous_total = result.modal_energy_total(start - 1) if start > 0 else np.inf
+    selection = np.array([rule, getattr(basis, "threshold_abs", 0.0), getattr(basis, "threshold_rel", 0.0),
+                          previous_total, getattr(basis, "hysteresis", 1.0)])
     dwell = getattr(basis, "dwell_until", np.zeros(mbs.body.m))
     chunk = max(1, n_steps // 20)
+    if checkpoints.every_steps:
+        chunk = min(chunk, checkpoints.every_steps)
     body = mbs.body
-    i, fresh_needed = 0, False
+    i, fresh_needed = start, False
     n_run = tables.n_valid
     while i < n_run:
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
@@ -611,6 +688,8 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
                 if new_active is not problem.active_modes:
                     problem, now = _change_active_set(mbs, problem, now, new_active, basis)
                     q, v, a, acc, lam = (np.array(x, dtype=float) for x in (now.q, now.v, now.a, now.acc, now.lam))
+            if checkpoints.due(i):
+                checkpoints.save(i, problem, State(times[i - 1], q, v, a, acc, lam), result, basis)
             if progress and (i % chunk == 0 or i == n_steps):
                 progress(i, n_steps, times[i - 1], time.perf_counter() - wall_start)
             continue
