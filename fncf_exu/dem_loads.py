@@ -27,6 +27,7 @@ class ContactHistory:
     dem_wall_time_s: float = 0.0
     coupling_wall_time_s: float = 0.0
     dem_steps: int = 0
+    mapped_steps: int = 0         # DEM steps that had rotor contacts (the others skip the mapping)
 
     def save(self, path):
         np.savez_compressed(path, t=self.t, force=self.force, moment=self.moment, n_contacts=self.n_contacts,
@@ -69,6 +70,7 @@ def contact_history(dem, mesh, dt, t_end, progress=None, frame_rate=None, frames
     contacts = np.zeros(n_steps)
     scratch = np.zeros((mesh.n_nodes, 2))
     dem_time = coupling_time = 0.0
+    mapped = 0
     report_every = max(1, n_steps // 20)
     next_frame = 0.0
     for i in range(n_steps):
@@ -81,6 +83,7 @@ def contact_history(dem, mesh, dt, t_end, progress=None, frame_rate=None, frames
             dem_time += middle - start
             if step.n_rotor_contacts == 0:
                 continue
+            mapped += 1
             f_world = step.rotor_impulses / dem.settings.dem_dt
             c, s = np.cos(angle), np.sin(angle)
             to_body = np.array([[c, s], [-s, c]])
@@ -104,7 +107,8 @@ def contact_history(dem, mesh, dt, t_end, progress=None, frame_rate=None, frames
     used = np.flatnonzero(np.any(nodal != 0.0, axis=(0, 2)))
     return ContactHistory(t=dt * np.arange(1, n_steps + 1), force=force, moment=moment, n_contacts=contacts,
                           nodes=boundary[used], nodal_forces=nodal[:, used], force_body=force_body,
-                          dem_wall_time_s=dem_time, coupling_wall_time_s=coupling_time, dem_steps=n_steps * n_sub)
+                          dem_wall_time_s=dem_time, coupling_wall_time_s=coupling_time, dem_steps=n_steps * n_sub,
+                          mapped_steps=mapped)
 
 
 def replay_loads(history):

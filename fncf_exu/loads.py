@@ -134,6 +134,9 @@ class ContactMapper:
         if np.any(self.e2 <= 0):
             raise LoadError(f"boundary edge {int(np.argmin(self.e2))} has zero length")
         self.boundary_nodes = np.unique(edges)
+        from scipy.spatial import cKDTree
+        self._midpoints = cKDTree(self.a + 0.5 * self.e)
+        self._candidates = min(4, edges.shape[0])
 
     def map(self, points, forces):
         """(nodes (2k,), nodal forces (2k, 2)) for body-frame contact ``points`` and ``forces`` (k, 2)."""
@@ -141,11 +144,16 @@ class ContactMapper:
         forces = np.asarray(forces, dtype=float).reshape(-1, 2)
         if not (np.all(np.isfinite(points)) and np.all(np.isfinite(forces))):
             raise LoadError("contact points or forces are not finite")
-        rel = points[:, None, :] - self.a[None, :, :]                           # (k, edges, 2)
-        s = np.clip(np.einsum("pkc,kc->pk", rel, self.e) / self.e2, 0.0, 1.0)
-        gap = rel - s[..., None] * self.e
-        edge = np.argmin(np.einsum("pkc,pkc->pk", gap, gap), axis=1)
-        s = s[np.arange(points.shape[0]), edge]
+        # nearest edge among the few with the nearest midpoints (any edge conserves; this one is local)
+        _, near = self._midpoints.query(points, k=self._candidates)
+        near = near.reshape(points.shape[0], -1)
+        rel = points[:, None, :] - self.a[near]                                 # (k, candidates, 2)
+        e_near = self.e[near]
+        s = np.clip(np.einsum("pkc,pkc->pk", rel, e_near) / self.e2[near], 0.0, 1.0)
+        gap = rel - s[..., None] * e_near
+        best = np.argmin(np.einsum("pkc,pkc->pk", gap, gap), axis=1)
+        rows = np.arange(points.shape[0])
+        edge, s = near[rows, best], s[rows, best]
         e, e2 = self.e[edge], self.e2[edge]
         projected = self.a[edge] + s[:, None] * e
         d = points - projected

@@ -69,6 +69,13 @@ class RunOptions:
                              hysteresis=self.hysteresis)
 
 
+def _exaggeration(requested, deflection_max, paddle_radius=0.125):
+    """The requested scale, capped so the largest deflection draws at most 10 % of the rotor radius."""
+    if not deflection_max:
+        return requested
+    return float(min(requested, 0.1 * paddle_radius / deflection_max))
+
+
 def load_options(out_dir):
     """The RunOptions a run in ``out_dir`` was started with."""
     path = Path(out_dir) / "options.json"
@@ -147,6 +154,8 @@ def run(options, out_dir=None, resume=False):
         try:
             result = SolveDynamic(mbs, settings, basis=options.make_basis(), progress=progress, resume=checkpoint)
         except (SolverDivergenceError, LoadError) as err:
+            if getattr(err, "partial_result", None) is None:
+                raise
             result, error = err.partial_result, err
         arrays = _fncf_arrays(result)
         info = result.info
@@ -199,6 +208,8 @@ def run(options, out_dir=None, resume=False):
     }
     if error is not None:
         summary["error"] = str(error)
+    exaggeration = _exaggeration(options.exaggeration, summary["probe_deflection_max"])
+    summary["scene_exaggeration"] = exaggeration
     if out_dir is not None:
         write_outputs(out_dir, arrays, summary, reference)
         if options.rerun:
@@ -210,7 +221,7 @@ def run(options, out_dir=None, resume=False):
                 drum = {"radius": ds.drum_radius, "sphere_radius": ds.sphere_radius,
                         "frames": [f for f in scene if f["step"] < delta.shape[0]]}
             seconds = write_recording(Path(out_dir) / "recording.rrd", {**arrays, "probe_node": PROBE_NODE}, model,
-                                      delta, angles, exaggeration=options.exaggeration,
+                                      delta, angles, exaggeration=exaggeration,
                                       scene_rate=options.scene_rate, recording_id=f"{options.scenario}-{options.solver}",
                                       drum=drum)
             summary["recording_time_s"] = seconds
@@ -221,7 +232,7 @@ def run(options, out_dir=None, resume=False):
         ds = DrumSettings()
         shown = [scene[0], min(scene, key=lambda f: abs(f["t"] - min(0.8, options.t_end)))]
         plot_scene(model, shown, delta, ds.drum_radius, ds.sphere_radius, Path(out_dir) / "scene.png",
-                   exaggeration=options.exaggeration)
+                   exaggeration=exaggeration)
     if error is not None:
         raise error
     return arrays, summary
@@ -232,7 +243,7 @@ def _drum_history(options, progress):
     from fncf_exu.dem import DrumDEM, DrumSettings
     from fncf_exu.dem_loads import contact_history
     from fncf_exu.mesh import rotor_mesh
-    dem = DrumDEM(DrumSettings(dem_dt=options.dem_dt, seed=options.seed))
+    dem = DrumDEM(DrumSettings(dem_dt=options.dem_dt, seed=options.seed), contacts="rotor")
     frames = []
     history = contact_history(dem, rotor_mesh(), options.dt, options.t_end, progress=progress,
                               frame_rate=options.scene_rate, frames=frames)

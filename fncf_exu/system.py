@@ -152,6 +152,8 @@ class LoadBodyNodalTable:
         return out
 
     def _row(self, t):
+        if t <= self.times[0]:
+            return 0              # the initial accelerations see the first step's load
         i = int(np.searchsorted(self.times, t - 1e-9 * max(1.0, abs(t))))
         if i >= self.times.size or abs(self.times[i] - t) > 1e-9 * max(1.0, abs(t)):
             raise LoadError(f"tabulated load has no step ending at t={t!r} "

@@ -1,0 +1,58 @@
+"""rotor-drum: the flexible rotor stirring 72 steel spheres in a drum (pymunk DEM contact loads).
+
+The drum (inner radius 0.15 m) holds 72 spheres (r = 10 mm, steel). The spheres settle on the resting
+rotor for 0.2 s; the rotor then spins up to 100 rpm by 0.3 s (SPEC §1, §6). pymunk runs the spheres
+against a kinematic rotor; each structural step, the rotor contact impulses / dt, averaged over the
+step, are mapped onto the FE boundary nodes (force and moment conserved) and drive the FNCF body with
+a variable modal basis. The coupling is one way: the rotor's deformation does not change the DEM
+geometry.
+
+Run:  python scenarios/rotor_drum.py [--modes 50] [--t-end 1.0] [--dt 1e-4] [--seed 0]
+"""
+import argparse
+
+import numpy as np
+
+import fncf_exu as fx
+from fncf_exu.basis import VariableBasis
+from fncf_exu.dem import DrumDEM, DrumSettings
+from fncf_exu.dem_loads import contact_history
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--modes", type=int, default=50)
+    parser.add_argument("--t-end", type=float, default=1.0)
+    parser.add_argument("--dt", type=float, default=1e-4)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+
+    model = fx.rotor_modal_model(args.modes)
+    drive = fx.RotorDrive()
+    dem = DrumDEM(DrumSettings(dem_dt=args.dt, seed=args.seed), drive=drive, contacts="rotor")
+    history = contact_history(dem, fx.rotor_mesh(), args.dt, args.t_end, progress=fx.print_progress)
+
+    mbs = fx.MainSystem()
+    body = mbs.AddObject(fx.ObjectFNCF(model, form="auto"))
+    mbs.AddConstraint(fx.PinnedReference(body))
+    mbs.AddConstraint(fx.PrescribedRotation(drive, body))
+    mbs.AddLoad(fx.LoadBodyNodalTable(history.nodes, history.t, history.nodal_forces, body))
+    probe = mbs.AddSensor(fx.SensorNodeDeflection(fx.PROBE_NODE, body))
+    mbs.Assemble()
+
+    settings = fx.time_step_settings(args.dt, args.t_end)
+    result = fx.SolveDynamic(mbs, settings, basis=VariableBasis(args.modes, threshold_rel=1e-3),
+                             progress=fx.print_progress)
+    out = result.arrays()
+    deflection = out["sensor_values"][:, probe]
+    torque = history.moment[history.t > 0.4].mean() if args.t_end > 0.4 else float("nan")
+    print(f"{history.mapped_steps} of {history.dem_steps} DEM steps touched the rotor, "
+          f"{history.n_contacts.mean():.1f} contacts on average; mean drive torque after 0.4 s {torque:.2f} N m")
+    print(f"max |probe deflection| = {1e3 * np.max(np.linalg.norm(deflection, axis=1)):.3f} mm with "
+          f"{out['n_active'].mean():.1f} active modes on average; DEM {history.dem_wall_time_s:.1f} s, "
+          f"coupling {history.coupling_wall_time_s:.1f} s, structure {result.info['wall_time_s']:.1f} s")
+    return out, history
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,56 @@
+"""Cost split of rotor-drum: the whole coupled run against pymunk alone on the same scene.
+
+    python tools/bench_drum.py [--t-end 1.0] [--repeats 3] [--out benchmarks]
+
+Each repeat runs, in this one process and alternately, (a) pymunk alone (no contact reading, no
+structure) and (b) ``fncf-exu run rotor-drum`` with its defaults (variable basis, 50 modes), and
+reports the median of (b)/(a) with the DEM / coupling / structure split of (b).
+"""
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from fncf_exu.dem import DrumDEM, DrumSettings
+from fncf_exu.run import RunOptions, run
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--t-end", type=float, default=1.0)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--modes", type=int, default=50)
+    p.add_argument("--out", default="benchmarks")
+    args = p.parse_args(argv)
+    rows = []
+    for r in range(args.repeats):
+        dem = DrumDEM(DrumSettings(), contacts="none")
+        pymunk_only = dem.run_dem_only(args.t_end)
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            _, summary = run(RunOptions(scenario="rotor-drum", basis="variable", modes=args.modes, t_end=args.t_end,
+                                        reference=False, rerun=False, progress=False), tmp)
+            command = time.perf_counter() - start
+        rows.append({"pymunk_only_s": pymunk_only, "coupled_loop_s": summary["wall_time_s"],
+                     "dem_s": summary["dem_wall_time_s"], "coupling_s": summary["coupling_wall_time_s"],
+                     "structure_s": summary["structure_wall_time_s"], "command_s": command,
+                     "ratio": summary["wall_time_s"] / pymunk_only, "mean_active_modes": summary["mean_active_modes"]})
+        print(json.dumps(rows[-1]), file=sys.stderr)
+    median = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    text = (f"rotor-drum, {args.modes} modes, variable basis, t_end {args.t_end:g} s, {args.repeats} alternating "
+            f"repeats (medians): pymunk alone {median['pymunk_only_s']:.2f} s; coupled loop "
+            f"{median['coupled_loop_s']:.2f} s = DEM with contact reading {median['dem_s']:.2f} s + coupling "
+            f"{median['coupling_s']:.2f} s + structure {median['structure_s']:.2f} s; ratio **{median['ratio']:.2f}×** "
+            f"(all: {', '.join(f'{r['ratio']:.2f}' for r in rows)}).\n")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "drum_cost.md").write_text(text)
+    print(text)
+    return median, rows
+
+
+if __name__ == "__main__":
+    main()
