@@ -99,6 +99,7 @@ class VariableBasis:
         self.reactivations = 0
         self.events = []                     # (t, mode, discarded modal energy, measured energy, threshold)
         self._dwell_until = np.zeros(n_modes)
+        self.step_size = None                  # set by SolveDynamic
         self._restart = {}
 
     @property
@@ -137,9 +138,11 @@ class VariableBasis:
             self._drop(t, active[~keep], modal[~keep], energy[~keep], threshold)
             return active if keep.all() else active[keep]
 
-        # predictive
+        # predictive: the coming step's load counts too, so an impulse wakes its modes before it acts;
+        # the restart value is the quasi-static response to the load felt so far
         f = problem.modal_load(t, state)          # (m,) all modes
-        predicted = 0.5 * f ** 2 / body.omega2
+        f_next = problem.modal_load(t + self.step_size, state) if step + 1 < result.t.size else f
+        predicted = 0.5 * np.maximum(f ** 2, f_next ** 2) / body.omega2
         drop = threshold / self.hysteresis
         keep = (energy >= drop) | (predicted[active] >= drop) | (t < self._dwell_until[active])
         is_active = np.zeros(self.n_modes, dtype=bool)

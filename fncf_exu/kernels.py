@@ -269,14 +269,21 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
         a_frame = a[:n_rigid]
         inertia = mass_gamma_frame @ a_frame
         change = False
+        nxt = min(i + 1, load_table.shape[0] - 1)     # the coming step's load is known: wake before it acts
         for mode in range(m):
             f = 0.0
+            f_next = 0.0
             for j in range(nl):
                 if load_table[i, j] != 0.0:
                     f += load_table[i, j] * modal_patterns[j, mode]
+                if load_table[nxt, j] != 0.0:
+                    f_next += load_table[nxt, j] * modal_patterns[j, mode]
+            inertial = 0.0
             for c in range(r):
-                f -= q[d + c] * inertia[mode * r + c]
-            predicted = 0.5 * f * f / (omega[mode] * omega[mode])
+                inertial += q[d + c] * inertia[mode * r + c]
+            f -= inertial
+            f_next -= inertial
+            predicted = 0.5 * max(f * f, f_next * f_next) / (omega[mode] * omega[mode])
             if rec_active[i, mode]:
                 drop = thr / hysteresis
                 if rec_energy[i, mode] < drop and predicted < drop and dwell_until[mode] <= t_table[i]:

@@ -262,14 +262,14 @@ class AssembledProblem:
         self.n_pin = d if mbs.pinned else 0
         self.n_drive = 1 if mbs.drive is not None else 0
         self.nc = lay.nc + self.n_pin + self.n_drive
-        cache = getattr(lay, "load_patterns", {})
-        key = id(mbs)
-        if key not in cache:
+        full = mbs.__dict__.get("_full_load_patterns")
+        if full is None:                      # built once on the full set; every active set selects rows
+            full_lay = self.body.layout(None)
             units = [u for item in mbs.loads for u in item.unit_forces()]
-            cache[key] = np.array([self.body.body_load_matrix(lay, nodes, forces) for nodes, forces in units]
-                                  ).reshape(len(units), lay.nq, self.body.r)
-            lay.load_patterns = cache
-        self.load_patterns = cache[key]
+            full = mbs._full_load_patterns = np.array(
+                [self.body.body_load_matrix(full_lay, nodes, forces) for nodes, forces in units]
+            ).reshape(len(units), full_lay.nq, self.body.r)
+        self.load_patterns = np.ascontiguousarray(full[:, lay.full_index, :])
         self._patterns_flat = self.load_patterns.reshape(self.load_patterns.shape[0], lay.nq * self.body.r)
         self._load_t = None
         self._rotating_pairs()
@@ -515,6 +515,8 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     result = Result(n_steps, body, [sensor.node for sensor in mbs.sensors])
     obj = mbs.objects[0]
     checkpoints = Checkpoints(settings, mbs, n_steps, h)
+    if hasattr(basis, "step_size"):
+        basis.step_size = h
 
     if resume is None:
         start = 0
