@@ -63,18 +63,14 @@ def contact_history(dem, mesh, dt, t_end, progress=None, frame_rate=None, frames
     boundary = mapper.boundary_nodes
     slot = np.full(mesh.n_nodes, -1)
     slot[boundary] = np.arange(boundary.size)
-    nodal = np.zeros((n_steps, boundary.size, 2))
-    force = np.zeros((n_steps, 2))
-    force_body = np.zeros((n_steps, 2))
-    moment = np.zeros(n_steps)
-    contacts = np.zeros(n_steps)
-    scratch = np.zeros((mesh.n_nodes, 2))
     dem_time = coupling_time = 0.0
+    # collect the contacts of the run (cheap appends), then map them all in one vectorised pass
+    steps, angles, points, impulses = [], [], [], []
+    counts = np.zeros(n_steps)
     mapped = 0
     report_every = max(1, n_steps // 20)
     next_frame = 0.0
     for i in range(n_steps):
-        scratch[boundary] = 0.0
         for _ in range(n_sub):
             angle = dem.rotor_angle()                       # contacts are found at the step's start
             start = time.perf_counter()
@@ -84,17 +80,12 @@ def contact_history(dem, mesh, dt, t_end, progress=None, frame_rate=None, frames
             if step.n_rotor_contacts == 0:
                 continue
             mapped += 1
-            f_world = step.rotor_impulses / dem.settings.dem_dt
-            c, s = np.cos(angle), np.sin(angle)
-            to_body = np.array([[c, s], [-s, c]])
-            points_body, f_body = step.rotor_points @ to_body.T, f_world @ to_body.T
-            mapper.accumulate(points_body, f_body / n_sub, scratch)
-            force[i] += f_world.sum(axis=0) / n_sub
-            force_body[i] += f_body.sum(axis=0) / n_sub
-            moment[i] += np.sum(step.rotor_points[:, 0] * f_world[:, 1] - step.rotor_points[:, 1] * f_world[:, 0]) / n_sub
-            contacts[i] += step.n_rotor_contacts / n_sub
+            steps.append(np.full(step.n_rotor_contacts, i))
+            angles.append(np.full(step.n_rotor_contacts, angle))
+            points.append(step.rotor_points)
+            impulses.append(step.rotor_impulses)
+            counts[i] += step.n_rotor_contacts / n_sub
             coupling_time += time.perf_counter() - middle
-        nodal[i] = scratch[boundary]
         if frames is not None and frame_rate and (i + 1) * dt >= next_frame - 1e-12:
             positions = dem.sphere_states()[0]
             pts = step.rotor_points if step.n_rotor_contacts else np.zeros((0, 2))
@@ -104,8 +95,28 @@ def contact_history(dem, mesh, dt, t_end, progress=None, frame_rate=None, frames
             next_frame += 1.0 / frame_rate
         if progress and (i + 1) % report_every == 0:
             progress(i + 1, n_steps, (i + 1) * dt, dem_time + coupling_time)
+
+    start = time.perf_counter()
+    nodal = np.zeros((n_steps, boundary.size, 2))
+    force = np.zeros((n_steps, 2))
+    force_body = np.zeros((n_steps, 2))
+    moment = np.zeros(n_steps)
+    if steps:
+        step_of = np.concatenate(steps)
+        angle = np.concatenate(angles)
+        p_world = np.concatenate(points)
+        f_world = np.concatenate(impulses) / (dem.settings.dem_dt * n_sub)    # averaged over the step
+        c, s = np.cos(angle), np.sin(angle)
+        p_body = np.column_stack([c * p_world[:, 0] + s * p_world[:, 1], -s * p_world[:, 0] + c * p_world[:, 1]])
+        f_body = np.column_stack([c * f_world[:, 0] + s * f_world[:, 1], -s * f_world[:, 0] + c * f_world[:, 1]])
+        nodes, nodal_forces = mapper.map(p_body, f_body)
+        np.add.at(nodal, (np.concatenate([step_of, step_of]), slot[nodes]), nodal_forces)
+        np.add.at(force, step_of, f_world)
+        np.add.at(force_body, step_of, f_body)
+        np.add.at(moment, step_of, p_world[:, 0] * f_world[:, 1] - p_world[:, 1] * f_world[:, 0])
+    coupling_time += time.perf_counter() - start
     used = np.flatnonzero(np.any(nodal != 0.0, axis=(0, 2)))
-    return ContactHistory(t=dt * np.arange(1, n_steps + 1), force=force, moment=moment, n_contacts=contacts,
+    return ContactHistory(t=dt * np.arange(1, n_steps + 1), force=force, moment=moment, n_contacts=counts,
                           nodes=boundary[used], nodal_forces=nodal[:, used], force_body=force_body,
                           dem_wall_time_s=dem_time, coupling_wall_time_s=coupling_time, dem_steps=n_steps * n_sub,
                           mapped_steps=mapped)

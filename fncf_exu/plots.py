@@ -123,7 +123,7 @@ def plot_scene(model, frames, delta, drum_radius, sphere_radius, path, exaggerat
         ax.set_xlim(-1.05 * drum_radius, 1.05 * drum_radius)
         ax.set_ylim(-1.05 * drum_radius, 1.05 * drum_radius)
         ax.set_title(f"t = {frame['t']:.3f} s, {len(frame['points'])} rotor contacts "
-                     f"(deformation ×{exaggeration:g}, arrows {arrow_scale * 1e3:g} mm/N)", fontsize=8)
+                     f"(deformation ×{exaggeration:.3g}, arrows {arrow_scale * 1e3:g} mm/N)", fontsize=8)
         ax.set_xticks([])
         ax.set_yticks([])
     fig.tight_layout()

@@ -44,7 +44,7 @@ def main(argv=None):
             f"repeats (medians): pymunk alone {median['pymunk_only_s']:.2f} s; coupled loop "
             f"{median['coupled_loop_s']:.2f} s = DEM with contact reading {median['dem_s']:.2f} s + coupling "
             f"{median['coupling_s']:.2f} s + structure {median['structure_s']:.2f} s; ratio **{median['ratio']:.2f}×** "
-            f"(all: {', '.join(f'{r['ratio']:.2f}' for r in rows)}).\n")
+            f"(all: {', '.join(format(r['ratio'], '.2f') for r in rows)}).\n")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "drum_cost.md").write_text(text)
