@@ -123,6 +123,8 @@ class FNCFBody:
         self.nq_full = d + r + m * (1 + r)
         self.omega = np.asarray(model.omega, dtype=float)
         self.omega2 = self.omega ** 2
+        self.phi_max = np.abs(model.mode_vectors()).max(axis=(1, 2))       # max nodal |φ| per mode
+        self.radius = float(np.max(np.linalg.norm(model.nodes, axis=1)))
         self._layouts = {}
 
         # N_p blocks: B = [B_t, B_rho, 0, B_gamma] (d n × nq), built column-wise

@@ -41,9 +41,10 @@ class NewtonSettings:
     maxIterations: int = 25
     useModifiedNewton: bool = True
     modifiedNewtonContractivity: float = 0.3   # refresh the Jacobian when an iteration contracts less
+    constraintTolerance: float = 1e-10         # a converged step must satisfy |c|∞ below this, or it failed
 
     def validate(self):
-        for name in ("relativeTolerance", "absoluteTolerance", "modifiedNewtonContractivity"):
+        for name in ("relativeTolerance", "absoluteTolerance", "modifiedNewtonContractivity", "constraintTolerance"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise SettingsError(f"newton.{name} must be finite and > 0, got {value!r}")
@@ -208,8 +209,13 @@ class GeneralizedAlpha:
         else:
             raise self._diverged(f"Newton did not converge in {self.newton.maxIterations} iterations",
                                  step_index, t1, norms, problem)
+        residual = float(np.max(np.abs(problem.constraints(t1, q))))
+        if not residual <= self.newton.constraintTolerance:
+            raise self._diverged(f"converged increments but constraint residual {residual:.3e} > "
+                                 f"newton.constraintTolerance={self.newton.constraintTolerance:g} (the solution "
+                                 f"is running away)", step_index, t1, norms, problem)
         self.stats.steps += 1
-        return State(t1, q, v, a, acc, lam, float(np.max(np.abs(problem.constraints(t1, q)))))
+        return State(t1, q, v, a, acc, lam, residual)
 
     def beta_prime(self, h):
         return (1 - self.alpha_m) / (self.beta * h * h * (1 - self.alpha_f))
@@ -313,6 +319,10 @@ class GeneralizedAlpha:
         self.stats.steps += 1
         q = q_base + h * h * bt * acc
         residual = kernels.constraint_max(q, theta, kd.d, kd.r, kd.L, kd.ma, kd.pairs, kd.n_pin, kd.has_drive)
+        if not residual <= nt.constraintTolerance:
+            raise self._diverged(f"converged increments but constraint residual {residual:.3e} > "
+                                 f"newton.constraintTolerance={nt.constraintTolerance:g} (the solution is running "
+                                 f"away)", step_index, t1, [tuple(norms)], problem)
         return State(t1, q, v_base + h * gm * acc, a, acc, lam, residual)
 
     def _increment_error(self, dq, q, n_rigid):

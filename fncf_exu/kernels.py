@@ -11,7 +11,7 @@ too slowly (refresh it at the returned iterate), 2 not converged in ``max_iter``
 import numpy as np
 from numba import njit
 
-CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE = 0, 1, 2, 3
+CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE = 0, 1, 2, 3, 4, 5
 
 
 @njit(cache=True)
@@ -176,8 +176,8 @@ def warm_up():
     floats = np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3, 0.0, 0.5, 0.5])
     integrate(q.copy(), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nc), np.eye(nq), np.zeros(nq),
               np.zeros((1, nq, 2)), np.zeros((n, 1)), np.zeros(n), np.arange(1, n + 1) * 1e-4, eye, pairs, idx,
-              idx + 1, ints, floats, np.array([1.0, 0.0, 0.1, np.inf, 1.0]), np.array([0], dtype=np.int64), np.ones(m),
-              np.zeros(m), np.zeros((1, m)), np.zeros((m * 2, 4)), np.zeros((n, m)), np.zeros((n, m)),
+              idx + 1, ints, floats, np.array([1.0, 0.0, 0.1, np.inf, 1.0, 1e-8, 1.0]), np.array([0], dtype=np.int64),
+              np.ones(m), np.ones(m), np.zeros(m), np.zeros((1, m)), np.zeros((m * 2, 4)), np.zeros((n, m)), np.zeros((n, m)),
               np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)), 0, 1)
 
 
@@ -186,7 +186,7 @@ DONE, SELECT = 10, 11
 
 @njit(cache=True)
 def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_table, t_table, Jinv, pairs, px, py,
-              ints, floats, selection, active, omega, dwell_until, modal_patterns, mass_gamma_frame,
+              ints, floats, selection, active, omega, phi_max, dwell_until, modal_patterns, mass_gamma_frame,
               rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, i0, i1):
     """Steps i0..i1-1 of a run with tabulated loads and drive angles, recording as it goes.
 
@@ -195,7 +195,9 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
     NOT_FINITE before step i, with the state left at step i-1.
     ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f, γ].
     selection = [rule (0 none, 1 predictive, 2 seed), threshold_abs, threshold_rel, previous total energy,
-    hysteresis (predictive: drop below threshold / hysteresis)];
+    hysteresis (predictive: drop below threshold / hysteresis), constraint tolerance, deflection limit]; a
+    converged step whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound
+    Σ|δ_k| max|φ_k| exceeds the limit (TOO_LARGE) stops the run, step i not kept.
     dwell_until: per mode, the first time at which it may be dropped.
     """
     d, r, ma = ints[0], ints[1], ints[3]
@@ -243,15 +245,23 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
             a[k] = a_new[k]
         lam[:] = lam_new
         rec_residual[i] = constraint_max(q, theta_table[i], d, r, ints[2], ma, pairs, ints[4], ints[5] != 0)
+        if not rec_residual[i] <= selection[5]:
+            norms[1] = rec_residual[i]
+            return CONSTRAINTS_VIOLATED, i, iterations, norms, previous_total
         total = 0.0
+        bound = 0.0
         for k in range(ma):
             mode = active[k]
+            bound += abs(q[n_rigid + k]) * phi_max[mode]
             rec_delta[i, mode] = q[n_rigid + k]
             rec_delta_dot[i, mode] = v[n_rigid + k]
             rec_active[i, mode] = True
             e = 0.5 * v[n_rigid + k] ** 2 + 0.5 * (omega[mode] * q[n_rigid + k]) ** 2
             rec_energy[i, mode] = e
             total += e
+        if bound > selection[6]:             # Σ|δ_k| max|φ_k| bounds every nodal deflection
+            norms[2] = bound
+            return TOO_LARGE, i, iterations, norms, previous_total
         if rule == 0:
             continue
         thr = max(thr_abs, thr_rel * total)

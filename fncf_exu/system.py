@@ -52,6 +52,7 @@ class SimulationSettings:
     timeIntegration: TimeIntegrationSettings = field(default_factory=TimeIntegrationSettings)
     factorizationCacheSize: int = 64
     engine: str = "numba"          # "numpy": the reference Newton loop in Python
+    maximumDeflection: float = None   # m; default half the body's radius: beyond it a linear modal body is garbage
     checkpointEvery: float = 0.0   # seconds of simulated time between checkpoints (0: none)
     checkpointFile: str = None
 
@@ -515,6 +516,10 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     result = Result(n_steps, body, [sensor.node for sensor in mbs.sensors])
     obj = mbs.objects[0]
     checkpoints = Checkpoints(settings, mbs, n_steps, h)
+    limit = settings.maximumDeflection
+    solver.deflection_limit = 0.5 * body.radius if limit is None else float(limit)
+    if not (np.isfinite(solver.deflection_limit) and solver.deflection_limit > 0):
+        raise SettingsError(f"maximumDeflection must be finite and > 0 m, got {limit!r}")
     if hasattr(basis, "step_size"):
         basis.step_size = h
 
@@ -613,6 +618,11 @@ def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, pr
     report_every = max(1, n_steps // 20)
     for step in range(start + 1, n_steps + 1):
         state = solver.step(problem, state, h, step, t1=t0 + step * h)
+        bound = float(np.abs(state.q[problem.lay.delta]) @ mbs.body.phi_max[problem.active_modes])
+        if bound > solver.deflection_limit:
+            raise solver._diverged(f"the deflection bound {bound:.3e} m exceeds maximumDeflection="
+                                   f"{solver.deflection_limit:.3g} m: far outside the small-deformation range of a "
+                                   f"linear modal body (running away?)", step, state.t, [], problem)
         _record(result, step - 1, mbs, problem, state, basis)
         new_active = basis.select(state, problem, result, step - 1)
         if new_active is not problem.active_modes:
@@ -656,7 +666,8 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
     rule = _RULES[getattr(basis, "reactivation", None)]
     previous_total = result.modal_energy_total(start - 1) if start > 0 else np.inf
     selection = np.array([rule, getattr(basis, "threshold_abs", 0.0), getattr(basis, "threshold_rel", 0.0),
-                          previous_total, getattr(basis, "hysteresis", 1.0)])
+                          previous_total, getattr(basis, "hysteresis", 1.0), solver.newton.constraintTolerance,
+                          solver.deflection_limit])
     dwell = getattr(basis, "dwell_until", np.zeros(mbs.body.m))
     chunk = max(1, n_steps // 20)
     if checkpoints.every_steps:
@@ -676,7 +687,7 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
             q, v, a, acc, lam, kd.mass, kd.kdiag, problem.load_patterns, tables.loads, tables.theta, times, Jinv,
-            kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, dwell,
+            kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, body.phi_max, dwell,
             problem.modal_patterns, body.mass_gamma_frame, result.delta, result.delta_dot, result.active_modes,
             result.constraint_residual, result.selection_energy, i, stop)
         solver.stats.newton_iterations += iterations
@@ -702,8 +713,16 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         if status == kernels.REFRESH or (status == kernels.NOT_CONVERGED and not fresh):
             fresh_needed = True
             continue
-        what = "Newton increment is not finite" if status == kernels.NOT_FINITE else \
-            f"Newton did not converge in {nt.maxIterations} iterations"
+        if status == kernels.TOO_LARGE:
+            what = (f"the deflection bound {norms[2]:.3e} m exceeds maximumDeflection={solver.deflection_limit:.3g} m: "
+                    f"far outside the small-deformation range of a linear modal body (running away?)")
+        elif status == kernels.CONSTRAINTS_VIOLATED:
+            what = (f"converged increments but constraint residual {norms[1]:.3e} > newton.constraintTolerance="
+                    f"{nt.constraintTolerance:g} (the solution is running away)")
+        elif status == kernels.NOT_FINITE:
+            what = "Newton increment is not finite"
+        else:
+            what = f"Newton did not converge in {nt.maxIterations} iterations"
         raise solver._diverged(what, i + 1, times[i], [tuple(norms)], problem)
     if tables.error is not None:
         raise tables.error
