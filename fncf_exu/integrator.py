@@ -279,27 +279,11 @@ class GeneralizedAlpha:
         kd = problem.kernel_data()
         P = problem.load_matrix(t1)
         theta = problem.drive_angle(t1)
-        key = (problem.key, h, "inverse")
-        cached = self.cache.get(key)
-        if cached is not None:
-            self.stats.cache_hits += 1
-        fresh = False
         nt = self.newton
+        exact = False
         for _ in range(3):
-            if cached is None:
-                q = q_base + h * h * bt * (acc_base + c_acc * a)
-                template = self._template(problem, h, t1, q, lam, beta_p) if not fresh else None
-                if template is not None:      # first try: index selection on the full-set matrix
-                    J_full, frame = template
-                    S = problem.unknown_index
-                    cached = (la.inv(J_full[np.ix_(S, S)], check_finite=False), frame)
-                else:
-                    J = self._iteration_matrix(problem, t1, q, lam, beta_p)
-                    cached = (la.inv(J, check_finite=False), problem.frame_angle(q))
-                    fresh = True
-                self.stats.factorizations += 1
-                self.cache.put(key, cached)
-            Jinv, frame0 = cached
+            q = q_base + h * h * bt * (acc_base + c_acc * a)
+            Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact)
             ints = np.array([kd.d, kd.r, kd.L, kd.ma, kd.n_pin, kd.has_drive, kd.n_rigid, nt.maxIterations, fresh],
                             dtype=np.int64)
             floats = np.array([h, c_acc, bt, beta_p, theta, frame0, nt.relativeTolerance, nt.absoluteTolerance,
@@ -314,7 +298,7 @@ class GeneralizedAlpha:
             if fresh:
                 raise self._diverged(f"Newton did not converge in {nt.maxIterations} iterations",
                                      step_index, t1, [tuple(norms)], problem)
-            cached, fresh = None, True     # stale matrix: refresh at the current iterate
+            exact = True                   # stale matrix: refresh at the current iterate
         acc = acc_base + c_acc * a
         self.stats.steps += 1
         q = q_base + h * h * bt * acc
