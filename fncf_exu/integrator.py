@@ -233,10 +233,11 @@ class GeneralizedAlpha:
         if template is not None:
             J_full, frame = template
             S = problem.unknown_index
-            cached = (la.inv(J_full[np.ix_(S, S)], check_finite=False), frame)
+            cached = (np.ascontiguousarray(la.inv(J_full[np.ix_(S, S)], check_finite=False)), frame)
         else:
             J = self._iteration_matrix(problem, t1, q, lam, beta_p)
-            cached = (la.inv(J, check_finite=False), problem.frame_angle(q))
+            cached = (np.ascontiguousarray(la.inv(J, check_finite=False)), problem.frame_angle(q))
+        # C order: the compiled kernels are specialised (and warmed up) for C-contiguous arrays
         self.stats.factorizations += 1
         self.cache.put(key, cached)
         return cached[0], cached[1], template is None

@@ -30,3 +30,43 @@ def test_figure2_script(tmp_path):
     png = module["main"]([str(out), "--out", str(tmp_path / "fig.png")])
     assert Path(png).stat().st_size > 20_000
     assert np.load(out / "reference.npz")["probe_deflection"].shape == (200, 2)
+
+
+def _load_tool(name):
+    import importlib.util
+    import sys
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module            # worker processes find run_config by module name
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_work_precision_quick_sweep_on_local_processes(tmp_path):
+    tool = _load_tool("bench_work_precision")
+    rows = tool.main(["--quick", "--repeats", "1", "--workers", "2", "--out", str(tmp_path)])
+    for ext in ("csv", "md", "png"):
+        assert (tmp_path / f"work_precision_rotor-cyclic.{ext}").stat().st_size > 500
+    families = {r["family"] for r in rows}
+    assert families == {"fncf-fixed", "fncf-variable-seed", "fncf-variable-predictive", "exudyn-ffrf"}
+    by = {(r["family"], r["modes"], r["threshold_rel"], r["dt"]): r for r in rows}
+    for dt in (2e-4, 1e-4):
+        # the same physics by two codes at the same modes and dt: FNCF and Exudyn's FFRF agree closely
+        assert abs(by[("fncf-fixed", 5, None, dt)]["error_vs_fixed50_same_dt"]
+                   - by[("exudyn-ffrf", 5, None, dt)]["error_vs_fixed50_same_dt"]) < 2e-3
+        assert by[("fncf-fixed", 50, None, dt)]["error_vs_fixed50_same_dt"] == 0.0
+    # halving dt shrinks the error against the dt-converged reference
+    assert by[("fncf-fixed", 50, None, 1e-4)]["error_vs_reference"] < by[("fncf-fixed", 50, None, 2e-4)]["error_vs_reference"]
+
+
+def test_work_precision_tiny_sweep_on_a_dask_local_cluster(tmp_path):
+    from distributed import LocalCluster
+    tool = _load_tool("bench_work_precision")
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        configs = tool.configurations("rotor-cyclic", True, 0.01, {})[:3]
+        from distributed import Client
+        with Client(cluster.scheduler_address) as client:
+            results = tool.sweep(configs, 1, client.get_executor())
+    assert len(results) == 3
+    for config, result in zip(configs, results):
+        assert result["deflection"].shape == (round(0.01 / config["dt"]), 2) and result["wall_s"] > 0
