@@ -162,9 +162,3 @@ class ContactMapper:
         f_i = (1.0 - s)[:, None] * forces - couple
         f_j = s[:, None] * forces + couple
         return np.concatenate([self.i[edge], self.j[edge]]), np.concatenate([f_i, f_j])
-
-    def accumulate(self, points, forces, out):
-        """Add the mapped forces into ``out`` (n_nodes, 2)."""
-        nodes, nodal = self.map(points, forces)
-        np.add.at(out, nodes, nodal)
-        return out

@@ -623,7 +623,7 @@ def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, pr
             raise solver._diverged(f"the deflection bound {bound:.3e} m exceeds maximumDeflection="
                                    f"{solver.deflection_limit:.3g} m: far outside the small-deformation range of a "
                                    f"linear modal body (running away?)", step, state.t, [], problem)
-        _record(result, step - 1, mbs, problem, state, basis)
+        _record(result, step - 1, problem, state)
         new_active = basis.select(state, problem, result, step - 1)
         if new_active is not problem.active_modes:
             problem, state = _change_active_set(mbs, problem, state, new_active, basis)
@@ -736,7 +736,7 @@ def _info(solver, basis, wall):
             **basis.summary()}
 
 
-def _record(result, i, mbs, problem, state, basis):
+def _record(result, i, problem, state):
     lay = problem.lay
     result.t[i] = state.t
     result.delta[i, lay.active_modes] = state.q[lay.delta]
