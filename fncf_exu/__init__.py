@@ -5,10 +5,13 @@ The user-facing names follow Exudyn's vocabulary (``mbs``, objects, constraints,
 """
 from fncf_exu.errors import (FncfError, LoadError, MaterialError, MeshError, ModeCountError,  # noqa: F401
                              SettingsError, SolverDivergenceError)
-from fncf_exu.mesh import PROBE_NODE, RotorGeometry, TriMesh, read_mesh, rotor_mesh  # noqa: F401
-from fncf_exu.fe import Material, ModalModel, free_free_modes, rotor_modal_model  # noqa: F401
-from fncf_exu.body import FNCFBody  # noqa: F401
-from fncf_exu.loads import CyclicForce, NodalLoad, RotorDrive, rotor_cyclic_loads  # noqa: F401
+from fncf_exu.rotor.mesher import PROBE_NODE, RotorGeometry, rotor_mesh  # noqa: F401
+from fncf_exu.fem.mesh import TriMesh, read_mesh  # noqa: F401
+from fncf_exu.fem.modal import Material, ModalModel, free_free_modes  # noqa: F401
+from fncf_exu.rotor.model import rotor_modal_model  # noqa: F401
+from fncf_exu.items.body_fncf import FNCFBody  # noqa: F401
+from fncf_exu.rotor.loads import CyclicForce, NodalLoad, rotor_cyclic_loads  # noqa: F401
+from fncf_exu.rotor.drive import RotorDrive  # noqa: F401
 from fncf_exu.system import (LoadBodyNodal, LoadBodyNodalTable, MainSystem, ObjectFNCF, PinnedReference,  # noqa: F401
                              PrescribedRotation, SensorNodeDeflection, SimulationSettings, SolveDynamic,
                              print_progress, time_step_settings)

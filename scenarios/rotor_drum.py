@@ -14,9 +14,9 @@ import argparse
 import numpy as np
 
 import fncf_exu as fx
-from fncf_exu.basis import VariableBasis
-from fncf_exu.dem import DrumDEM, DrumSettings
-from fncf_exu.dem_loads import contact_history
+from fncf_exu.solvers.basis import VariableBasis
+from fncf_exu.rotor.drum import DrumDEM, DrumSettings
+from fncf_exu.coupling.dem_loads import contact_history
 
 
 def main(argv=None):

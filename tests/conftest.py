@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from fncf_exu.fe import rotor_modal_model
+from fncf_exu.rotor.model import rotor_modal_model
 
 
 def pytest_addoption(parser):

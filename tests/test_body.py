@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from fncf_exu.body import FORMS, FNCFBody, resolve_form
+from fncf_exu.items.body_fncf import FORMS, FNCFBody, resolve_form
 from fncf_exu.errors import SettingsError
 
 

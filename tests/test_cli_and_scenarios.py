@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fncf_exu.cli import main
+from fncf_exu.app.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULT_KEYS = {"t", "probe_deflection", "n_active", "active_modes", "mode_energy", "flexible_energy",
@@ -54,7 +54,7 @@ def test_modes_command(tmp_path):
 
 def test_modes_command_reads_a_user_mesh(tmp_path):
     import skfem
-    from fncf_exu.mesh import TriMesh, orient_ccw, write_mesh
+    from fncf_exu.fem.mesh import TriMesh, orient_ccw, write_mesh
     m = skfem.MeshTri.init_tensor(np.linspace(0, 0.2, 21), np.linspace(0, 0.02, 4))
     write_mesh(TriMesh(m.p.T.copy(), orient_ccw(m.p.T, m.t.T)), tmp_path / "plate.vtu")
     assert main(["modes", "--modes", "4", "--mesh", str(tmp_path / "plate.vtu"), "--out", str(tmp_path / "o")]) == 0
@@ -62,7 +62,7 @@ def test_modes_command_reads_a_user_mesh(tmp_path):
 
 
 def test_console_entry_point_is_installed():
-    done = subprocess.run([sys.executable, "-m", "fncf_exu.cli", "--help"], capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-m", "fncf_exu.app.cli", "--help"], capture_output=True, text=True)
     assert done.returncode == 0 and "run" in done.stdout and "modes" in done.stdout
 
 

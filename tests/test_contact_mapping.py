@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from fncf_exu.errors import LoadError, SettingsError
-from fncf_exu.dem_loads import substeps
-from fncf_exu.loads import ContactMapper
-from fncf_exu.mesh import rotor_mesh
+from fncf_exu.coupling.dem_loads import substeps
+from fncf_exu.coupling.contact_mapping import ContactMapper
+from fncf_exu.rotor.mesher import rotor_mesh
 
 
 @pytest.fixture(scope="module")

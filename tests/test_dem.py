@@ -6,10 +6,9 @@ import numpy as np
 import pymunk
 import pytest
 
-from fncf_exu.dem import DEMStepResult, DrumDEM, DrumSettings, to_body_frame
+from fncf_exu.rotor.drum import DEMStepResult, DrumDEM, DrumSettings, to_body_frame
 from fncf_exu.errors import SettingsError
-from fncf_exu.loads import RotorDrive
-from fncf_exu.mesh import RotorGeometry, rotor_mesh
+from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
 
 BALANCE_TOL = 1e-9          # N·s per step
 

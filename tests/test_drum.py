@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 
 import fncf_exu.system as fs
-from fncf_exu.basis import VariableBasis
-from fncf_exu.cases import rotor_drum_system
-from fncf_exu.cli import main
-from fncf_exu.dem import DrumDEM, DrumSettings
-from fncf_exu.dem_loads import ContactHistory, contact_history, replay_loads
-from fncf_exu.exudyn_bridge import run_exudyn_ffrf
-from fncf_exu.mesh import PROBE_NODE, rotor_mesh
-from fncf_exu.run import relative_rms
+from fncf_exu.solvers.basis import VariableBasis
+from fncf_exu.rotor.cases import rotor_drum_system
+from fncf_exu.app.cli import main
+from fncf_exu.rotor.drum import DrumDEM, DrumSettings
+from fncf_exu.coupling.dem_loads import ContactHistory, contact_history, replay_loads
+from fncf_exu.bridges.exudyn import run_exudyn_ffrf
+from fncf_exu.rotor.mesher import PROBE_NODE, rotor_mesh
+from fncf_exu.app.run import relative_rms
 
 T_END = 0.3          # settling, then the first 0.1 s of spin-up, when the paddles plough into the pile
 
@@ -114,7 +114,7 @@ def test_drum_recording_shows_the_scene(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
-    from fncf_exu.recording import count_entities
+    from fncf_exu.app.recording import count_entities
     out = tmp_path / "drum"
     assert main(["run", "rotor-drum", "--modes", "8", "--t-end", "0.1", "--out", str(out), "--quiet",
                  "--no-reference"]) == 0

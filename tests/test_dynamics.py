@@ -3,11 +3,12 @@ import numpy as np
 import pytest
 
 import fncf_exu.system as fs
-from fncf_exu.cases import rotor_cyclic_system
+from fncf_exu.rotor.cases import rotor_cyclic_system
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
-from fncf_exu.loads import NodalLoad, RotorDrive
-from fncf_exu.mesh import PROBE_NODE
-from fncf_exu.run import relative_rms
+from fncf_exu.rotor.loads import NodalLoad
+from fncf_exu.rotor.drive import RotorDrive
+from fncf_exu.rotor.mesher import PROBE_NODE
+from fncf_exu.app.run import relative_rms
 
 AT_REST = RotorDrive(t_start=10.0, t_full=11.0)     # never turns within these runs
 

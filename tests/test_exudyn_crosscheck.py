@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 import fncf_exu.system as fs
-from fncf_exu.cases import rotor_cyclic_system
-from fncf_exu.exudyn_bridge import run_exudyn_ffrf, run_exudyn_fncf
-from fncf_exu.mesh import PROBE_NODE
-from fncf_exu.run import relative_rms
+from fncf_exu.rotor.cases import rotor_cyclic_system
+from fncf_exu.bridges.exudyn import run_exudyn_ffrf, run_exudyn_fncf
+from fncf_exu.rotor.mesher import PROBE_NODE
+from fncf_exu.app.run import relative_rms
 
 T_END = 0.4          # rest, spin-up and 0.1 s at 100 rpm; the full 1 s run is in the README
 

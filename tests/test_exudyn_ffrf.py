@@ -1,4 +1,4 @@
-"""Exudyn's ObjectFFRFreducedOrder reference (fncf_exu.exudyn_bridge) against independent references.
+"""Exudyn's ObjectFFRFreducedOrder reference (fncf_exu.bridges.exudyn) against independent references.
 
 The model is a small free-free polyamide plate assembled here with scikit-fem, so these tests
 do not depend on fncf_exu.fe's assembly.
@@ -10,9 +10,10 @@ from scipy.integrate import solve_ivp
 
 
 from fncf_exu.errors import SettingsError  # noqa: E402
-from fncf_exu.exudyn_bridge import run_exudyn_ffrf  # noqa: E402
-from fncf_exu.fe import Material, ModalModel  # noqa: E402
-from fncf_exu.loads import NodalLoad, RotorDrive  # noqa: E402
+from fncf_exu.bridges.exudyn import run_exudyn_ffrf  # noqa: E402
+from fncf_exu.fem.modal import Material, ModalModel  # noqa: E402
+from fncf_exu.rotor.loads import NodalLoad  # noqa: E402
+from fncf_exu.rotor.drive import RotorDrive  # noqa: E402
 
 L, H = 0.3, 0.02          # plate centred on the origin (= pin / frame origin)
 

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 import fncf_exu.system as fs
-from fncf_exu.cases import rotor_cyclic_system
-from fncf_exu.run import relative_rms
+from fncf_exu.rotor.cases import rotor_cyclic_system
+from fncf_exu.app.run import relative_rms
 
 
 @pytest.mark.parametrize("form", ["compact", "planar", "3d"])

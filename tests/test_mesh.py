@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from fncf_exu.errors import MeshError
-from fncf_exu.mesh import (PROBE_NODE, RotorGeometry, TriMesh, check_mesh, orient_ccw,
-                           paddle_frame, paddle_leading_edge_nodes, read_mesh, rotor_mesh)
+from fncf_exu.rotor.mesher import PROBE_NODE, RotorGeometry, paddle_frame, paddle_leading_edge_nodes, rotor_mesh
+from fncf_exu.fem.mesh import TriMesh, check_mesh, orient_ccw, read_mesh
 
 
 @pytest.fixture(scope="module")

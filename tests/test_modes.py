@@ -5,9 +5,10 @@ import scipy.linalg as la
 import scipy.sparse as sp
 
 from fncf_exu.errors import MaterialError, ModeCountError
-from fncf_exu.fe import (Material, assemble, free_free_modes, max_modes, modes_cache_path,
-                         rigid_body_modes, rotor_modal_model, save_modes_npz)
-from fncf_exu.mesh import RotorGeometry, TriMesh, orient_ccw, paddle_frame, rotor_mesh
+from fncf_exu.fem.modal import Material, assemble, free_free_modes, max_modes, modes_cache_path, rigid_body_modes, save_modes_npz
+from fncf_exu.rotor.model import rotor_modal_model
+from fncf_exu.rotor.mesher import RotorGeometry, paddle_frame, rotor_mesh
+from fncf_exu.fem.mesh import TriMesh, orient_ccw
 
 
 def plate_mesh(nx, ny, length, width):
@@ -158,7 +159,7 @@ def test_rotor_sanity_figures(rotor_model):
 
 
 def test_plot_modes(tmp_path, rotor_model):
-    from fncf_exu.plots import plot_modes
+    from fncf_exu.app.plots import plot_modes
     path = plot_modes(rotor_model, tmp_path / "modes.png")
     with open(path, "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fncf_exu.cli import main
-from fncf_exu.recording import boundary_loops, count_entities, read_series
+from fncf_exu.app.cli import main
+from fncf_exu.app.recording import boundary_loops, count_entities, read_series
 
 
 @pytest.fixture(scope="module")

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 import fncf_exu.system as fs
-from fncf_exu.basis import VariableBasis
-from fncf_exu.cases import rotor_cyclic_system
-from fncf_exu.cli import main
+from fncf_exu.solvers.basis import VariableBasis
+from fncf_exu.rotor.cases import rotor_cyclic_system
+from fncf_exu.app.cli import main
 from fncf_exu.errors import SettingsError
 
 

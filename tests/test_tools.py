@@ -22,7 +22,7 @@ def test_variable_basis_benchmark_quick(tmp_path):
 
 
 def test_figure2_script(tmp_path):
-    from fncf_exu.cli import main
+    from fncf_exu.app.cli import main
     out = tmp_path / "run"
     assert main(["run", "rotor-cyclic", "--basis", "variable", "--modes", "10", "--t-end", "0.02", "--no-rerun",
                  "--out", str(out), "--quiet"]) == 0

@@ -14,8 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from fncf_exu.dem import DrumDEM, DrumSettings
-from fncf_exu.run import RunOptions, run
+from fncf_exu.rotor.drum import DrumDEM, DrumSettings
+from fncf_exu.app.run import RunOptions, run
 
 
 def main(argv=None):

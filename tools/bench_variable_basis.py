@@ -18,13 +18,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 import fncf_exu.system as fs
-from fncf_exu.basis import VariableBasis
-from fncf_exu.cases import rotor_cyclic_system
-from fncf_exu.fe import rotor_modal_model
-from fncf_exu.run import DEFAULT_THRESHOLD_REL, relative_rms
+from fncf_exu.solvers.basis import VariableBasis
+from fncf_exu.rotor.cases import rotor_cyclic_system
+from fncf_exu.rotor.model import rotor_modal_model
+from fncf_exu.app.run import DEFAULT_THRESHOLD_REL, relative_rms
 
 CONFIGS = [("seed", "modal"), ("predictive", "modal"), ("predictive", "seed")]
 

@@ -30,11 +30,11 @@ REF_DT = 1.25e-5
 
 def case(scenario, history_path, model, form="compact"):
     """(make_system(model), loads for Exudyn, drive) of a scenario."""
-    from fncf_exu.cases import rotor_cyclic_system, rotor_drum_system
+    from fncf_exu.rotor.cases import rotor_cyclic_system, rotor_drum_system
     if scenario == "rotor-cyclic":
         mbs = rotor_cyclic_system(model, form)
         return (lambda: rotor_cyclic_system(model, form)), mbs.load_list, mbs.drive_function
-    from fncf_exu.dem_loads import ContactHistory, replay_loads
+    from fncf_exu.coupling.dem_loads import ContactHistory, replay_loads
     history = ContactHistory.load(history_path)
     mbs = rotor_drum_system(model, history, form)
     return (lambda: rotor_drum_system(model, history, form)), replay_loads(history), mbs.drive_function
@@ -43,7 +43,7 @@ def case(scenario, history_path, model, form="compact"):
 def resample(history_path, dt, out_path):
     """The contact history on a grid of step dt: repeated on finer grids, averaged on coarser ones
     (the impulse per unit time is kept either way)."""
-    from fncf_exu.dem_loads import ContactHistory
+    from fncf_exu.coupling.dem_loads import ContactHistory
     h = ContactHistory.load(history_path)
     dt0 = h.t[0]
     t_end = h.t[-1]
@@ -63,14 +63,14 @@ def resample(history_path, dt, out_path):
 def run_config(config):
     """One configuration, one repeat: {wall_s, deflection, t} (module-level: picklable for any executor)."""
     import fncf_exu.system as fs
-    from fncf_exu.basis import VariableBasis
-    from fncf_exu.fe import rotor_modal_model
-    from fncf_exu.mesh import PROBE_NODE
+    from fncf_exu.solvers.basis import VariableBasis
+    from fncf_exu.rotor.model import rotor_modal_model
+    from fncf_exu.rotor.mesher import PROBE_NODE
     model = rotor_modal_model(50).truncated(config["modes"])
     make, loads, drive = case(config["scenario"], config.get("history"), model)
     dt, t_end = config["dt"], config["t_end"]
     if config["family"] == "exudyn-ffrf":
-        from fncf_exu.exudyn_bridge import run_exudyn_ffrf
+        from fncf_exu.bridges.exudyn import run_exudyn_ffrf
         out = run_exudyn_ffrf(model, drive, loads, PROBE_NODE, dt, t_end)
         return {"wall_s": out["wall_time_s"], "deflection": out["probe_deflection"], "t": out["t"]}
     basis = None
@@ -109,7 +109,7 @@ def sweep(configs, repeats, executor):
 
 
 def main(argv=None):
-    from fncf_exu.run import relative_rms
+    from fncf_exu.app.run import relative_rms
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="rotor-cyclic", choices=["rotor-cyclic", "rotor-drum"])
     p.add_argument("--quick", action="store_true", help="a short, small sweep (a check that this works)")
@@ -126,9 +126,9 @@ def main(argv=None):
     tmp = Path(tempfile.mkdtemp(prefix="work-precision-"))
     histories = {}
     if args.scenario == "rotor-drum":
-        from fncf_exu.dem import DrumDEM, DrumSettings
-        from fncf_exu.dem_loads import contact_history
-        from fncf_exu.mesh import rotor_mesh
+        from fncf_exu.rotor.drum import DrumDEM, DrumSettings
+        from fncf_exu.coupling.dem_loads import contact_history
+        from fncf_exu.rotor.mesher import rotor_mesh
         contact_history(DrumDEM(DrumSettings(), contacts="rotor"), rotor_mesh(), 1e-4, t_end).save(tmp / "h.npz")
         for dt in (REF_DT, 1e-4, 2e-4, 4e-4):
             histories[dt] = str(resample(tmp / "h.npz", dt, tmp / f"h-{dt:g}.npz"))

@@ -5,7 +5,7 @@ and the active mode count below.
 
 ``fncf-exu run ... --basis variable`` writes ``result.npz`` and, from its fixed-basis reference run,
 ``reference.npz`` into DIR, and draws the same figure with the same function
-(:func:`fncf_exu.plots.plot_figure2`).
+(:func:`fncf_exu.app.plots.plot_figure2`).
 """
 import argparse
 import json
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fncf_exu.plots import plot_figure2
+from fncf_exu.app.plots import plot_figure2
 
 
 def main(argv=None):

@@ -7,7 +7,6 @@ the code under test. The CI variants take a few seconds each; ``--runslow`` adds
 Run:  /tmp/venv/bin/pytest tests/stress -q            (CI variants)
       /tmp/venv/bin/pytest tests/stress -q --runslow -s  (with the long variants and their prints)
 """
-import time
 import warnings
 
 import numpy as np
@@ -17,12 +16,13 @@ from hypothesis import strategies as st
 
 import fncf_exu as fx
 import fncf_exu.system as fs
-from fncf_exu.basis import VariableBasis
-from fncf_exu.cases import rotor_cyclic_system
+from fncf_exu.solvers.basis import VariableBasis
+from fncf_exu.rotor.cases import rotor_cyclic_system
 from fncf_exu.errors import SolverDivergenceError
-from fncf_exu.loads import NodalLoad, RotorDrive
-from fncf_exu.mesh import PROBE_NODE
-from fncf_exu.run import relative_rms
+from fncf_exu.rotor.loads import NodalLoad
+from fncf_exu.rotor.drive import RotorDrive
+from fncf_exu.rotor.mesher import PROBE_NODE
+from fncf_exu.app.run import relative_rms
 
 AT_REST = RotorDrive(t_start=100.0, t_full=101.0)        # the frame never turns in these runs
 RPM = 2 * np.pi / 60
@@ -324,7 +324,7 @@ def exudyn():
 def test_1000rpm_matches_exudyn_ffrf(model50, exudyn):
     """rotor-cyclic with a 1000 rpm spin-up, 10 modes, 0.4 s, dt 1e-4: relative RMS probe deflection
     against Exudyn's ObjectFFRFreducedOrder ≤ 1 %."""
-    from fncf_exu.exudyn_bridge import run_exudyn_ffrf
+    from fncf_exu.bridges.exudyn import run_exudyn_ffrf
     model = model50.truncated(10)
     drive = RotorDrive(omega_max=1000 * RPM)
     mbs = rotor_cyclic_system(model, drive=drive)
@@ -342,7 +342,7 @@ def test_1000rpm_vs_exudyn_ffrf_converges_in_dt_over_1s(model50, exudyn):
     """Over 1 s the two discretisations drift apart in phase: measured 2.9 % relative RMS at dt = 1e-4
     (10 and 50 modes alike) — not a model difference, because it shrinks at second order (≈ 3.9× per
     halving of dt, 0.75 % at 5e-5)."""
-    from fncf_exu.exudyn_bridge import run_exudyn_ffrf
+    from fncf_exu.bridges.exudyn import run_exudyn_ffrf
     model = model50.truncated(10)
     drive = RotorDrive(omega_max=1000 * RPM)
     diffs = []

@@ -12,8 +12,8 @@ import numpy as np
 import pymunk
 
 from fncf_exu.errors import SettingsError
-from fncf_exu.loads import RotorDrive
-from fncf_exu.mesh import RotorGeometry, paddle_frame
+from fncf_exu.rotor.drive import RotorDrive
+from fncf_exu.rotor.mesher import RotorGeometry, paddle_frame
 
 SPHERE, ROTOR, WALL = 1, 2, 3          # pymunk collision types
 

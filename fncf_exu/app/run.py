@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fncf_exu.basis import DEFAULT_DWELL_PERIODS, DEFAULT_HYSTERESIS, DEFAULT_THRESHOLD_REL
+from fncf_exu.solvers.basis import DEFAULT_DWELL_PERIODS, DEFAULT_HYSTERESIS, DEFAULT_THRESHOLD_REL
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
@@ -59,7 +59,7 @@ class RunOptions:
         self.make_basis()
 
     def make_basis(self):
-        from fncf_exu.basis import FixedBasis, VariableBasis
+        from fncf_exu.solvers.basis import FixedBasis, VariableBasis
         if self.basis == "fixed":
             return FixedBasis(self.modes)
         rel = self.threshold_rel if (self.threshold_rel is not None or self.threshold_abs is not None) else \
@@ -101,8 +101,8 @@ def run(options, out_dir=None, resume=False):
     A solver failure still writes the steps completed before it, then re-raises. ``resume`` continues
     from ``out_dir/checkpoint.npz`` with the options saved in ``out_dir/options.json``.
     """
-    from fncf_exu.fe import rotor_modal_model
-    from fncf_exu.mesh import PROBE_NODE
+    from fncf_exu.rotor.model import rotor_modal_model
+    from fncf_exu.rotor.mesher import PROBE_NODE
 
     if resume:
         options = load_options(out_dir)
@@ -114,7 +114,7 @@ def run(options, out_dir=None, resume=False):
     model = rotor_modal_model(options.modes)
     setup_modes = time.perf_counter() - setup_start
     settings_start = time.perf_counter()
-    from fncf_exu.cases import rotor_cyclic_system
+    from fncf_exu.rotor.cases import rotor_cyclic_system
     from fncf_exu.system import SolveDynamic, print_progress, time_step_settings
 
     settings = time_step_settings(options.dt, options.t_end)
@@ -130,13 +130,13 @@ def run(options, out_dir=None, resume=False):
     progress = print_progress if options.progress else None
     history = scene = None
     if options.scenario == "rotor-drum" and resume:
-        from fncf_exu.dem_loads import ContactHistory
+        from fncf_exu.coupling.dem_loads import ContactHistory
         history, scene = ContactHistory.load(Path(out_dir) / "contact_force.npz"), []
     elif options.scenario == "rotor-drum":
         history, scene = _drum_history(options, progress)
         if out_dir is not None:
             history.save(Path(out_dir) / "contact_force.npz")
-        from fncf_exu.cases import rotor_drum_system
+        from fncf_exu.rotor.cases import rotor_drum_system
 
         def make_system(form):
             return rotor_drum_system(model, history, form)
@@ -168,14 +168,14 @@ def run(options, out_dir=None, resume=False):
             basis_info["reference_wall_time_s"] = fixed.info["wall_time_s"]
             basis_info["probe_error_vs_fixed"] = relative_rms(arrays["probe_deflection"], reference["probe_deflection"])
     elif options.solver == "exudyn-fncf":
-        from fncf_exu.exudyn_bridge import run_exudyn_fncf
+        from fncf_exu.bridges.exudyn import run_exudyn_fncf
         out = run_exudyn_fncf(mbs, settings)
         setup_time = setup_modes + out["setup_time_s"]
         arrays, info = _exudyn_arrays(out, model), out
     else:
-        from fncf_exu.exudyn_bridge import run_exudyn_ffrf
+        from fncf_exu.bridges.exudyn import run_exudyn_ffrf
         if history is not None:
-            from fncf_exu.dem_loads import replay_loads
+            from fncf_exu.coupling.dem_loads import replay_loads
             loads = replay_loads(history)
         else:
             loads = mbs.load_list
@@ -213,10 +213,10 @@ def run(options, out_dir=None, resume=False):
     if out_dir is not None:
         write_outputs(out_dir, arrays, summary, reference)
         if options.rerun:
-            from fncf_exu.recording import write_recording
+            from fncf_exu.app.recording import write_recording
             drum = None
             if history is not None and delta is not None:
-                from fncf_exu.dem import DrumSettings
+                from fncf_exu.rotor.drum import DrumSettings
                 ds = DrumSettings()
                 drum = {"radius": ds.drum_radius, "sphere_radius": ds.sphere_radius,
                         "frames": [f for f in scene if f["step"] < delta.shape[0]]}
@@ -227,8 +227,8 @@ def run(options, out_dir=None, resume=False):
             summary["recording_time_s"] = seconds
             (Path(out_dir) / "summary.json").write_text(json.dumps(summary, indent=2))
     if out_dir is not None and history is not None and delta is not None and scene:
-        from fncf_exu.dem import DrumSettings
-        from fncf_exu.plots import plot_scene
+        from fncf_exu.rotor.drum import DrumSettings
+        from fncf_exu.app.plots import plot_scene
         ds = DrumSettings()
         shown = [scene[0], min(scene, key=lambda f: abs(f["t"] - min(0.8, options.t_end)))]
         plot_scene(model, shown, delta, ds.drum_radius, ds.sphere_radius, Path(out_dir) / "scene.png",
@@ -240,9 +240,9 @@ def run(options, out_dir=None, resume=False):
 
 def _drum_history(options, progress):
     """Run the pymunk drum once on the structural grid (one-way coupling)."""
-    from fncf_exu.dem import DrumDEM, DrumSettings
-    from fncf_exu.dem_loads import contact_history
-    from fncf_exu.mesh import rotor_mesh
+    from fncf_exu.rotor.drum import DrumDEM, DrumSettings
+    from fncf_exu.coupling.dem_loads import contact_history
+    from fncf_exu.rotor.mesher import rotor_mesh
     dem = DrumDEM(DrumSettings(dem_dt=options.dem_dt, seed=options.seed), contacts="rotor")
     frames = []
     history = contact_history(dem, rotor_mesh(), options.dt, options.t_end, progress=progress,
@@ -283,7 +283,7 @@ def _exudyn_arrays(out, model):
 
 
 def write_outputs(out_dir, arrays, summary, reference=None):
-    from fncf_exu.plots import plot_deflection, plot_figure2
+    from fncf_exu.app.plots import plot_deflection, plot_figure2
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out / "result.npz", **arrays)

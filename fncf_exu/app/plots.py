@@ -102,7 +102,7 @@ def plot_scene(model, frames, delta, drum_radius, sphere_radius, path, exaggerat
     import matplotlib.pyplot as plt
     from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle
-    from fncf_exu.recording import boundary_loops
+    from fncf_exu.app.recording import boundary_loops
 
     loops = boundary_loops(model.triangles)
     modes = model.mode_vectors()

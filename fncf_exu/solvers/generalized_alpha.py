@@ -15,7 +15,7 @@ The physics enters as a *problem* object (see :class:`fncf_exu.system.AssembledP
 State is a small dataclass; the stepper returns a new one.
 """
 from collections import OrderedDict
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
@@ -274,8 +274,8 @@ class GeneralizedAlpha:
         return J
 
     def _step_compiled(self, problem, state, h, step_index, t1, a, lam, q_base, v_base, acc_base, c_acc, beta_p):
-        """The Newton loop in one compiled call (fncf_exu.kernels); Python only refreshes the matrix."""
-        from fncf_exu import kernels
+        """The Newton loop in one compiled call (fncf_exu.solvers.kernels); Python only refreshes the matrix."""
+        from fncf_exu.solvers import kernels
         bt, gm = self.beta, self.gamma
         kd = problem.kernel_data()
         P = problem.load_matrix(t1)

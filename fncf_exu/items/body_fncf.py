@@ -107,7 +107,7 @@ class Layout:
 
 
 class FNCFBody:
-    """FNCF body of a :class:`~fncf_exu.fe.ModalModel` in one form.
+    """FNCF body of a :class:`~fncf_exu.fem.modal.ModalModel` in one form.
 
     All full-size matrices are built once here; :meth:`layout` and the ``*_reduced`` methods select.
     """

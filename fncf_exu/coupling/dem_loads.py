@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fncf_exu.errors import SettingsError
-from fncf_exu.loads import ContactMapper
+from fncf_exu.coupling.contact_mapping import ContactMapper
 
 
 @dataclass
@@ -52,7 +52,7 @@ def substeps(dt, dem_dt):
 
 
 def contact_history(dem, mesh, dt, t_end, progress=None, frame_rate=None, frames=None):
-    """Run ``dem`` (a :class:`fncf_exu.dem.DrumDEM`) to ``t_end`` and return the :class:`ContactHistory`
+    """Run ``dem`` (a :class:`fncf_exu.rotor.drum.DrumDEM`) to ``t_end`` and return the :class:`ContactHistory`
     on the structural grid dt, 2 dt, …; DEM steps without rotor contact skip the mapping.
 
     With ``frame_rate`` and a list ``frames``, scene snapshots (t, step index, sphere positions, rotor
@@ -125,7 +125,7 @@ def contact_history(dem, mesh, dt, t_end, progress=None, frame_rate=None, frames
 def replay_loads(history):
     """The history as one body-frame NodalLoad per (node, axis) with step-wise constant magnitude, for
     solvers that take loads as functions of time (Exudyn's FFRF body)."""
-    from fncf_exu.loads import NodalLoad
+    from fncf_exu.items.nodal_load import NodalLoad
     t = history.t
     dt = t[0]
 

@@ -67,7 +67,7 @@ class ModalModel:
 # --------------------------------------------------------------------------- assembly
 
 def _as_trimesh(mesh):
-    from fncf_exu.mesh import TriMesh
+    from fncf_exu.fem.mesh import TriMesh
     return mesh if isinstance(mesh, TriMesh) else TriMesh(mesh.nodes, mesh.triangles)
 
 
@@ -282,12 +282,6 @@ def free_free_modes(mesh, material=Material(), n_modes=50, cache_dir=None, use_c
     return model
 
 
-def rotor_modal_model(n_modes=50, geometry=None, material=None, cache_dir=None):
-    """Modal model of the default (SPEC §1) rotor mesh."""
-    from fncf_exu.mesh import RotorGeometry, rotor_mesh
-    mesh = rotor_mesh(geometry if geometry is not None else RotorGeometry())
-    return free_free_modes(mesh, material if material is not None else Material(),
-                           n_modes=n_modes, cache_dir=cache_dir)
 
 
 def save_modes_npz(model, path):

@@ -1,7 +1,8 @@
 """The rotor scenarios of SPEC §1 as ready-made systems."""
 from fncf_exu import system as fs
-from fncf_exu.loads import RotorDrive, rotor_cyclic_loads
-from fncf_exu.mesh import PROBE_NODE, RotorGeometry, rotor_mesh
+from fncf_exu.rotor.drive import RotorDrive
+from fncf_exu.rotor.loads import rotor_cyclic_loads
+from fncf_exu.rotor.mesher import PROBE_NODE, RotorGeometry
 
 
 def rotor_cyclic_system(model, form="auto", geometry=None, drive=None, loads=None, probe_node=PROBE_NODE):
@@ -26,13 +27,13 @@ def rotor_cyclic_system(model, form="auto", geometry=None, drive=None, loads=Non
 
 
 def _mesh_of(model):
-    from fncf_exu.mesh import TriMesh
+    from fncf_exu.fem.mesh import TriMesh
     return TriMesh(model.nodes, model.triangles)
 
 
 def rotor_drum_system(model, history, form="auto", drive=None, probe_node=PROBE_NODE):
     """mbs for rotor-drum: the driven, pinned rotor under a recorded DEM contact history
-    (:class:`fncf_exu.dem_loads.ContactHistory`, body-frame nodal forces per structural step)."""
+    (:class:`fncf_exu.coupling.dem_loads.ContactHistory`, body-frame nodal forces per structural step)."""
     drive = drive or RotorDrive()
     mbs = fs.MainSystem()
     body = mbs.AddObject(fs.ObjectFNCF(model, form))

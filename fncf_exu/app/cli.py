@@ -62,7 +62,7 @@ def main(argv=None):
 
 
 def _run(args):
-    from fncf_exu.run import RunOptions, run
+    from fncf_exu.app.run import RunOptions, run
     args.out = args.out or f"out/{args.scenario}"
     options = RunOptions(scenario=args.scenario, solver=args.solver, form=args.form, modes=args.modes,
                          basis=args.basis, dt=args.dt, t_end=args.t_end,
@@ -86,9 +86,10 @@ def _run(args):
 
 
 def _modes(args):
-    from fncf_exu.fe import free_free_modes, rotor_modal_model, save_modes_npz
-    from fncf_exu.mesh import read_mesh
-    from fncf_exu.plots import plot_modes
+    from fncf_exu.fem.modal import free_free_modes, save_modes_npz
+    from fncf_exu.rotor.model import rotor_modal_model
+    from fncf_exu.fem.mesh import read_mesh
+    from fncf_exu.app.plots import plot_modes
     model = rotor_modal_model(args.modes) if args.mesh is None else free_free_modes(read_mesh(args.mesh),
                                                                                      n_modes=args.modes)
     out = Path(args.out)

@@ -17,10 +17,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from fncf_exu.basis import FixedBasis
-from fncf_exu.body import FNCFBody, resolve_form
+from fncf_exu.solvers.basis import FixedBasis
+from fncf_exu.items.body_fncf import FNCFBody, resolve_form
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
-from fncf_exu.integrator import GeneralizedAlpha, GeneralizedAlphaSettings, NewtonSettings, State
+from fncf_exu.solvers.generalized_alpha import GeneralizedAlpha, GeneralizedAlphaSettings, NewtonSettings, State
 
 
 # ---- settings, in Exudyn's vocabulary -----------------------------------------------------------
@@ -102,7 +102,7 @@ class PrescribedRotation:
 
 @dataclass(eq=False)
 class LoadBodyNodal:
-    """A body-frame :class:`~fncf_exu.loads.NodalLoad` (one magnitude, a fixed nodal pattern)."""
+    """A body-frame :class:`~fncf_exu.rotor.loads.NodalLoad` (one magnitude, a fixed nodal pattern)."""
     load: object
     body: int = 0
 
@@ -342,7 +342,7 @@ class AssembledProblem:
         return float(self.mbs.drive.angle(t)) if self.n_drive else 0.0
 
     def kernel_data(self):
-        """Flat arrays and sizes for :func:`fncf_exu.kernels.newton_step`."""
+        """Flat arrays and sizes for :func:`fncf_exu.solvers.kernels.newton_step`."""
         kd = getattr(self, "_kernel_data", None)
         if kd is None:
             spec = self.body.spec
@@ -531,7 +531,7 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     else:
         start, problem, state = checkpoints.restore(resume, result, basis, t0)
     if solver.engine == "numba":
-        from fncf_exu.kernels import warm_up
+        from fncf_exu.solvers.kernels import warm_up
         warm_up()
     compiled = solver.engine == "numba" and getattr(basis, "measure", None) in (None, "modal")
     if compiled:
@@ -657,7 +657,7 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
                   checkpoints):
     """Stretches of steps in one compiled call; back in Python only where the basis may change its
     active set, where the iteration matrix needs refreshing, and for progress reports."""
-    from fncf_exu import kernels
+    from fncf_exu.solvers import kernels
     n_steps = times.size
     result.t[:] = times
     if result.selection_energy is None:

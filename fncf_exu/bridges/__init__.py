@@ -1,0 +1,1 @@
+"""Bridges to Exudyn: the FNCF body inside an Exudyn mbs, and Exudyn's own FFRF body."""

@@ -1,0 +1,1 @@
+"""Coupling to other simulators: contact force mapping, DEM load histories."""

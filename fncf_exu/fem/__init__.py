@@ -1,0 +1,1 @@
+"""Generic finite-element layer: meshes, assembly, modal models."""

@@ -1,0 +1,1 @@
+"""Multibody items: bodies, markers, joints, connectors, loads, sensors; each owns its equations."""

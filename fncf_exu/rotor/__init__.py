@@ -1,0 +1,1 @@
+"""The rotor of the paper: geometry, mesher, drive, loads, drum, cases."""
