@@ -266,23 +266,21 @@ def run_exudyn_fncf(mbs_fncf, simulation_settings, newton_relative_tolerance=1e-
     ti.validate()
     problem = mbs_fncf.problem(None)
     body, lay = problem.body, problem.lay
-    nq, nc = lay.nq, problem.nc
-    obj = mbs_fncf.objects[0]
-    q0, v0 = problem.initial_coordinates(ti.startTime, obj.initialModalCoordinates,
-                                         obj.initialModalVelocities)
+    nq, nc = problem.nq, problem.nc
+    q0, v0 = problem.initial_coordinates(ti.startTime)
     SC = exu.SystemContainer()
     mbs = SC.AddSystem()
     # reference coordinates 0: the node's coordinates are the FNCF coordinates themselves
     node = mbs.AddNode(eii.NodeGenericODE2(referenceCoordinates=[0.0] * nq, initialCoordinates=q0.tolist(),
                                            initialCoordinates_t=v0.tolist(), numberOfODE2Coordinates=nq))
-    rho = lay.rho
 
-    def body_loads(mbs_, t, item, q, q_t):
-        return problem.load_matrix(t) @ np.asarray(q)[rho]
+    def loads(mbs_, t, item, q, q_t):
+        return problem.arrays.loads(problem.F(t), np.asarray(q))
 
+    damping = {"dampingMatrix": problem.damping} if np.any(problem.damping) else {}
     mbs.AddObject(eii.ObjectGenericODE2(nodeNumbers=[node], massMatrix=problem.mass,
-                                        stiffnessMatrix=np.diag(problem.kdiag),
-                                        forceUserFunction=body_loads if mbs_fncf.loads else 0))
+                                        stiffnessMatrix=problem.stiffness, **damping,
+                                        forceUserFunction=loads if mbs_fncf.loads else 0))
     ground = mbs.AddNode(eii.NodePointGround())
     markers = [mbs.AddMarker(eii.MarkerNodeCoordinates(nodeNumber=node)),
                mbs.AddMarker(eii.MarkerNodeCoordinates(nodeNumber=ground))]
@@ -321,6 +319,7 @@ def run_exudyn_fncf(mbs_fncf, simulation_settings, newton_relative_tolerance=1e-
         't': t_grid,
         'probe_deflection': np.array([body.deflection(lay, qi, probe) for qi in q]),
         'mode_energy': np.array([body.modal_energy(lay, qi, vi) for qi, vi in zip(q, v)]),
+        'q': q, 'v': v,
         'constraint_residual': np.array([np.max(np.abs(problem.constraints(t, qi))) for t, qi in zip(t_grid, q)]),
         'wall_time_s': wall_time,
         'setup_time_s': setup_time,

@@ -119,7 +119,7 @@ class VariableBasis:
         active = problem.active_modes
         delta, delta_dot = state.q[lay.delta], state.v[lay.delta]
         modal = 0.5 * delta_dot ** 2 + 0.5 * (body.omega[active] * delta) ** 2
-        energy = modal if self.measure == "modal" else body.coordinate_energy(lay, state.q, state.v)
+        energy = modal if self.measure == "modal" else problem.coordinate_energy(state.q, state.v)
         if result.selection_energy is None:
             result.selection_energy = np.zeros_like(result.delta)
         result.selection_energy[step, active] = energy

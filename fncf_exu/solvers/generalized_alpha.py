@@ -3,7 +3,7 @@
 The physics enters as a *problem* object (see :class:`fncf_exu.system.AssembledProblem`):
 
 - ``mass``: constant (nq × nq) matrix, may be singular;
-- ``residual(t, q, a, lam)``: M a + K q + C_qᵀ λ − Q(q, t);
+- ``residual(t, q, a, lam, v)``: M a + D v + K q + C_qᵀ λ − Q(q, t); ``damping``: the constant D;
 - ``constraints(t, q)``: c(q, t);
 - ``jacobians(t, q, lam)``: (K_t, C_q) with K_t = ∂(K q + C_qᵀ λ − Q)/∂q;
 - ``acceleration_constraint_term(t, q, v)``: c̈ − C_q q̈;
@@ -126,7 +126,7 @@ class GeneralizedAlpha:
         a = np.zeros_like(q)
         if self.alpha_settings.computeInitialAccelerations:
             Kt, Cq = problem.jacobians(t, q, lam)
-            rhs_q = -problem.residual(t, q, np.zeros_like(q), lam)   # Q − K q at λ = 0
+            rhs_q = -problem.residual(t, q, np.zeros_like(q), lam, v)   # Q − K q − D v at λ = 0
             rhs_c = -problem.acceleration_constraint_term(t, q, v)
             A = np.block([[problem.mass, Cq.T], [Cq, np.zeros((nc, nc))]])
             sol = la.solve(A, np.concatenate([rhs_q, rhs_c]))
@@ -169,7 +169,7 @@ class GeneralizedAlpha:
         err_prev = np.inf
         norms = []
         for iteration in range(1, self.newton.maxIterations + 1):
-            r = problem.residual(t1, q, a, lam)
+            r = problem.residual(t1, q, a, lam, v)
             g = problem.constraints(t1, q)
             rhs = -np.concatenate([r, beta_p * g])
             if not np.all(np.isfinite(rhs)):
@@ -189,7 +189,7 @@ class GeneralizedAlpha:
             a = a + da
             lam = lam + dlam
             q, v, acc = unpack(a)
-            err = self._increment_error(da / beta_p, q, problem.n_rigid)
+            err = self._increment_error(da / beta_p, q, problem.group)
             norms.append((float(np.max(np.abs(r))), float(np.max(np.abs(g))), float(err)))
             self.stats.newton_iterations += 1
             if not np.isfinite(err):
@@ -216,6 +216,10 @@ class GeneralizedAlpha:
                                  f"is running away)", step_index, t1, norms, problem)
         self.stats.steps += 1
         return State(t1, q, v, a, acc, lam, residual)
+
+    def h_of(self, beta_p):
+        """The step size of a β'."""
+        return np.sqrt((1 - self.alpha_m) / (self.beta * beta_p * (1 - self.alpha_f)))
 
     def beta_prime(self, h):
         return (1 - self.alpha_m) / (self.beta * h * h * (1 - self.alpha_f))
@@ -255,10 +259,10 @@ class GeneralizedAlpha:
         if key not in templates:
             full = problem.full_problem()
             S = problem.unknown_index
-            n_full = full.lay.nq + full.nc
+            n_full = full.nq + full.nc
             x = np.zeros(n_full)
             x[S] = np.concatenate([q, lam])
-            q_full, lam_full = x[:full.lay.nq], x[full.lay.nq:]
+            q_full, lam_full = x[:full.nq], x[full.nq:]
             templates[key] = (self._iteration_matrix(full, t1, q_full, lam_full, beta_p), full.frame_angle(q_full))
         return templates[key]
 
@@ -267,7 +271,7 @@ class GeneralizedAlpha:
         self.stats.jacobian_updates += 1
         nq, nc = q.size, Cq.shape[0]
         J = np.empty((nq + nc, nq + nc))
-        J[:nq, :nq] = problem.mass + Kt / beta_p
+        J[:nq, :nq] = problem.mass + (Kt + self.gamma / (self.beta * self.h_of(beta_p)) * problem.damping) / beta_p
         J[:nq, nq:] = Cq.T
         J[nq:, :nq] = Cq
         J[nq:, nq:] = 0.0
@@ -277,20 +281,18 @@ class GeneralizedAlpha:
         """The Newton loop in one compiled call (fncf_exu.solvers.kernels); Python only refreshes the matrix."""
         from fncf_exu.solvers import kernels
         bt, gm = self.beta, self.gamma
-        kd = problem.kernel_data()
-        P = problem.load_matrix(t1)
-        theta = problem.drive_angle(t1)
+        P = problem.kernel_data()
+        F = np.ascontiguousarray(problem.F(t1), dtype=float)
         nt = self.newton
         exact = False
         for _ in range(3):
             q = q_base + h * h * bt * (acc_base + c_acc * a)
             Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact)
-            ints = np.array([kd.d, kd.r, kd.L, kd.ma, kd.n_pin, kd.has_drive, kd.n_rigid, nt.maxIterations, fresh],
-                            dtype=np.int64)
-            floats = np.array([h, c_acc, bt, beta_p, theta, frame0, nt.relativeTolerance, nt.absoluteTolerance,
+            ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
+            floats = np.array([h, c_acc, bt, beta_p, gm, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                                nt.modifiedNewtonContractivity])
-            status, iterations, norms = kernels.newton_step(a, lam, q_base, acc_base, kd.mass, kd.kdiag, P, Jinv,
-                                                            kd.pairs, kd.px, kd.py, ints, floats)
+            status, iterations, norms = kernels.newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv,
+                                                            problem.group, problem._px, problem._py, ints, floats)
             self.stats.newton_iterations += iterations
             if status == kernels.CONVERGED:
                 break
@@ -303,20 +305,22 @@ class GeneralizedAlpha:
         acc = acc_base + c_acc * a
         self.stats.steps += 1
         q = q_base + h * h * bt * acc
-        residual = kernels.constraint_max(q, theta, kd.d, kd.r, kd.L, kd.ma, kd.pairs, kd.n_pin, kd.has_drive)
+        residual = kernels.constraint_max(q, F, P, lam.size)
         if not residual <= nt.constraintTolerance:
             raise self._diverged(f"converged increments but constraint residual {residual:.3e} > "
                                  f"newton.constraintTolerance={nt.constraintTolerance:g} (the solution is running "
                                  f"away)", step_index, t1, [tuple(norms)], problem)
         return State(t1, q, v_base + h * gm * acc, a, acc, lam, residual)
 
-    def _increment_error(self, dq, q, n_rigid):
-        """Position-level increment per group (rigid frame, flexible) against rtol·|q| + atol; ≤ 1 is converged."""
+    def _increment_error(self, dq, q, group):
+        """Position-level increment per group (frame 0, flexible 1) against rtol·|q| + atol; ≤ 1 is converged."""
         rtol, atol = self.newton.relativeTolerance, self.newton.absoluteTolerance
-        rigid = np.max(np.abs(dq[:n_rigid])) / (rtol * np.max(np.abs(q[:n_rigid])) + atol)
-        if dq.size == n_rigid:
-            return rigid
-        return max(rigid, np.max(np.abs(dq[n_rigid:])) / (rtol * np.max(np.abs(q[n_rigid:])) + atol))
+        err = 0.0
+        for g in (0, 1):
+            sel = group == g
+            if sel.any():
+                err = max(err, np.max(np.abs(dq[sel])) / (rtol * np.max(np.abs(q[sel])) + atol))
+        return err
 
     def _diverged(self, what, step_index, t, norms, problem):
         active = getattr(problem, "active_modes", None)

@@ -1,67 +1,75 @@
-"""Compiled Newton loop of one generalized-α step for an FNCF system (numba).
+"""Compiled generalized-α steps for any assembled system (numba).
 
-Same equations as :class:`fncf_exu.system.AssembledProblem` + :meth:`GeneralizedAlpha.step`, written
-as one compiled call per step: a Python-level Newton iteration costs 15–30 µs in call overhead
-whatever the mode count (SPEC §5), which would hide what a smaller basis saves. The numpy path stays
-the reference; ``tests/test_kernels.py`` checks that both agree.
+The items write their equations once, as terms (:mod:`fncf_exu.system.assembly`); these kernels evaluate
+the terms: M a + D v + K q + C_qᵀ λ − Q(t, q) and c(q, t), with Q and c at most linear/quadratic in q. A
+Python-level Newton iteration costs 15–30 µs in call overhead whatever the mode count (SPEC §5), which
+would hide what a smaller basis saves, hence one compiled call per stretch of steps.
 
-Status codes returned by :func:`newton_step`: 0 converged, 1 the (stale) iteration matrix contracts
-too slowly (refresh it at the returned iterate), 2 not converged in ``max_iter``, 3 not finite.
+The problem's arrays travel as one tuple ``P`` (see :meth:`fncf_exu.system.main_system.Problem.kernel_data`).
+Status codes: CONVERGED; REFRESH (a stale iteration matrix contracts too slowly: refresh it at the returned
+iterate); NOT_CONVERGED; NOT_FINITE; CONSTRAINTS_VIOLATED; TOO_LARGE; and from :func:`integrate` DONE / SELECT.
 """
 import numpy as np
 from numba import njit
 
 CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE = 0, 1, 2, 3, 4, 5
+DONE, SELECT = 10, 11
 
 
 @njit(cache=True)
-def _residual(q, a, lam, mass, kdiag, P, theta, d, r, L, ma, pairs, n_pin, has_drive, beta_p, out):
-    """out[:nq] = −(M a + K q − P ρ + C_qᵀ λ), out[nq:] = −β' c(q)."""
+def _residual(q, v, a, lam, F, active_fns, P, beta_p, out):
+    """out[:nq] = −(M a + D v + K q + C_qᵀ λ − Q), out[nq:] = −β' c(q)."""
+    (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P
     nq = q.size
-    n_orth = pairs.shape[0]
-    rho0 = d
-    dlt0 = d + r
-    gam0 = d + r + ma
-    res = mass @ a
-    for i in range(nq):
-        res[i] += kdiag[i] * q[i]
-    for i in range(nq):
-        acc = 0.0
-        for k in range(r):
-            acc += P[i, k] * q[rho0 + k]
-        res[i] -= acc
-    # orthonormality a_i·a_j − δ_ij
-    for p in range(n_orth):
-        ci, cj = pairs[p, 0], pairs[p, 1]
-        s = 0.0
-        for k in range(L):
-            s += q[rho0 + ci * L + k] * q[rho0 + cj * L + k]
-            res[rho0 + ci * L + k] += lam[p] * q[rho0 + cj * L + k]
-            res[rho0 + cj * L + k] += lam[p] * q[rho0 + ci * L + k]
-        out[nq + p] = -beta_p * (s - (1.0 if ci == cj else 0.0))
-    # bilinear γ_k − δ_k ρ
-    for m in range(ma):
-        dm = q[dlt0 + m]
-        acc = 0.0
-        for k in range(r):
-            lk = lam[n_orth + m * r + k]
-            res[gam0 + m * r + k] += lk
-            res[rho0 + k] -= dm * lk
-            acc += lk * q[rho0 + k]
-            out[nq + n_orth + m * r + k] = -beta_p * (q[gam0 + m * r + k] - dm * q[rho0 + k])
-        res[dlt0 + m] -= acc
-    row = n_orth + ma * r
-    for k in range(n_pin):
-        res[k] += lam[row + k]
-        out[nq + row + k] = -beta_p * q[k]
-    row += n_pin
-    if has_drive:
-        c, s = np.cos(theta), np.sin(theta)
-        res[rho0] -= s * lam[row]
-        res[rho0 + 1] += c * lam[row]
-        out[nq + row] = -beta_p * (q[rho0 + 1] * c - q[rho0] * s)
+    nc = lam.size
+    res = M @ a
+    for t in range(k_r.size):
+        res[k_r[t]] += k_v[t] * q[k_c[t]]
+    for t in range(d_r.size):
+        res[d_r[t]] += d_v[t] * v[d_c[t]]
+    for f in active_fns:
+        value = F[f]
+        for t in range(ql_ptr[f], ql_ptr[f + 1]):
+            res[ql_row[t]] -= ql_coef[t] * value * q[ql_j[t]]
+        for t in range(qc_ptr[f], qc_ptr[f + 1]):
+            res[qc_row[t]] -= qc_coef[t] * value
+    c = np.zeros(nc)
+    for t in range(cq_row.size):
+        r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
+        c[r] += cf * q[j] * q[k]
+        res[j] += cf * q[k] * lam[r]
+        res[k] += cf * q[j] * lam[r]
+    for t in range(cl_row.size):
+        r, j = cl_row[t], cl_j[t]
+        cf = cl_coef[t] * F[cl_fn[t]]
+        c[r] += cf * q[j]
+        res[j] += cf * lam[r]
+    for t in range(cc_row.size):
+        c[cc_row[t]] += cc_coef[t] * F[cc_fn[t]]
     for i in range(nq):
         out[i] = -res[i]
+    for i in range(nc):
+        out[nq + i] = -beta_p * c[i]
+
+
+@njit(cache=True)
+def constraint_max(q, F, P, nc):
+    """max |c(q)|."""
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    cc_row, cc_coef, cc_fn = P[15], P[16], P[17]
+    c = np.zeros(nc)
+    for t in range(cq_row.size):
+        c[cq_row[t]] += cq_coef[t] * q[cq_j[t]] * q[cq_k[t]]
+    for t in range(cl_row.size):
+        c[cl_row[t]] += cl_coef[t] * F[cl_fn[t]] * q[cl_j[t]]
+    for t in range(cc_row.size):
+        c[cc_row[t]] += cc_coef[t] * F[cc_fn[t]]
+    out = 0.0
+    for i in range(nc):
+        out = max(out, abs(c[i]))
+    return out
 
 
 @njit(cache=True)
@@ -74,58 +82,73 @@ def _rotate(x, px, py, phi):
 
 
 @njit(cache=True)
-def newton_step(a, lam, q_base, acc_base, mass, kdiag, P, Jinv, pairs, px, py, ints, floats):
+def active_functions(F):
+    """Columns whose value is non-zero at this step (most DEM patterns are idle at any step)."""
+    n = 0
+    idx = np.empty(F.size, dtype=np.int64)
+    for f in range(F.size):
+        if F[f] != 0.0:
+            idx[n] = f
+            n += 1
+    return idx[:n]
+
+
+@njit(cache=True)
+def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, ints, floats):
     """Modified Newton on (q̈, λ) from the guess (a, lam), in place. Returns (status, iterations, norms).
 
-    ints = [d, r, L, m_active, n_pin, has_drive, n_rigid, max_iter, fresh]
-    floats = [h, c_acc, β, β', θ(t), frame angle of Jinv, rtol, atol, contractivity]
-    (packed: numba's dispatch cost grows with the argument count).
+    ints = [rot_c, rot_s (positions of cos/sin of the rotating frame, -1: no frame reuse), max_iter, fresh]
+    floats = [h, c_acc, β, β', γ, frame angle of Jinv, rtol, atol, contractivity]
+    group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     """
-    d, r, L, ma, n_pin, has_drive, n_rigid, max_iter, fresh = (ints[0], ints[1], ints[2], ints[3], ints[4],
-                                                                ints[5] != 0, ints[6], ints[7], ints[8] != 0)
-    h, c_acc, bt, beta_p, theta, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
+    rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
+    h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
     rtol, atol, contractivity = floats[6], floats[7], floats[8]
     nq = a.size
     n = nq + lam.size
     rhs = np.empty(n)
     q = np.empty(nq)
+    v = np.empty(nq)
+    active_fns = active_functions(F)
     err_prev = np.inf
     norms = np.zeros(3)
     for it in range(1, max_iter + 1):
         for i in range(nq):
-            q[i] = q_base[i] + h * h * bt * (acc_base[i] + c_acc * a[i])
-        _residual(q, a, lam, mass, kdiag, P, theta, d, r, L, ma, pairs, n_pin, has_drive, beta_p, rhs)
+            acc = acc_base[i] + c_acc * a[i]
+            q[i] = q_base[i] + h * h * bt * acc
+            v[i] = v_base[i] + h * gm * acc
+        _residual(q, v, a, lam, F, active_fns, P, beta_p, rhs)
         rmax = 0.0
         for i in range(n):
             if not np.isfinite(rhs[i]):
                 return NOT_FINITE, it, norms
-            v = abs(rhs[i])
-            if i < nq and v > rmax:
-                rmax = v
+            if i < nq and abs(rhs[i]) > rmax:
+                rmax = abs(rhs[i])
         gmax = 0.0
         for i in range(nq, n):
             gmax = max(gmax, abs(rhs[i]) / beta_p)
-        phi = np.arctan2(q[d + 1], q[d]) - frame0
-        _rotate(rhs, px, py, -phi)
+        phi = 0.0
+        if rot_c >= 0:
+            phi = np.arctan2(q[rot_s], q[rot_c]) - frame0
+            _rotate(rhs, px, py, -phi)
         dx = Jinv @ rhs
-        _rotate(dx, px, py, phi)
-        # position-level increments per group, against rtol·|q| + atol
-        dq_rigid, q_rigid, dq_flex, q_flex = 0.0, 0.0, 0.0, 0.0
+        if rot_c >= 0:
+            _rotate(dx, px, py, phi)
+        dq0, q0, dq1, q1 = 0.0, 0.0, 0.0, 0.0
         for i in range(nq):
             a[i] += dx[i]
             dqi = abs(dx[i]) / beta_p
             qi = abs(q[i])
-            if i < n_rigid:
-                dq_rigid = max(dq_rigid, dqi)
-                q_rigid = max(q_rigid, qi)
+            if group[i] == 0:
+                dq0 = max(dq0, dqi)
+                q0 = max(q0, qi)
             else:
-                dq_flex = max(dq_flex, dqi)
-                q_flex = max(q_flex, qi)
+                dq1 = max(dq1, dqi)
+                q1 = max(q1, qi)
         for i in range(nq, n):
             lam[i - nq] += dx[i]
-        err = dq_rigid / (rtol * q_rigid + atol)
-        if nq > n_rigid:
-            err = max(err, dq_flex / (rtol * q_flex + atol))
+        err = dq0 / (rtol * q0 + atol)
+        err = max(err, dq1 / (rtol * q1 + atol))
         norms[0], norms[1], norms[2] = rmax, gmax, err
         if not np.isfinite(err):
             return NOT_FINITE, it, norms
@@ -139,82 +162,44 @@ def newton_step(a, lam, q_base, acc_base, mass, kdiag, P, Jinv, pairs, px, py, i
 
 
 @njit(cache=True)
-def constraint_max(q, theta, d, r, L, ma, pairs, n_pin, has_drive):
-    """max |c(q)| over orthonormality, bilinear, pin and drive constraints."""
-    out = 0.0
-    rho0, dlt0, gam0 = d, d + r, d + r + ma
-    for p in range(pairs.shape[0]):
-        ci, cj = pairs[p, 0], pairs[p, 1]
-        s = 0.0
-        for k in range(L):
-            s += q[rho0 + ci * L + k] * q[rho0 + cj * L + k]
-        out = max(out, abs(s - (1.0 if ci == cj else 0.0)))
-    for m in range(ma):
-        for k in range(r):
-            out = max(out, abs(q[gam0 + m * r + k] - q[dlt0 + m] * q[rho0 + k]))
-    for k in range(n_pin):
-        out = max(out, abs(q[k]))
-    if has_drive:
-        out = max(out, abs(q[rho0 + 1] * np.cos(theta) - q[rho0] * np.sin(theta)))
-    return out
-
-
-def warm_up():
-    """Compile (or load from the on-disk cache) outside any timed loop."""
-    nq, nc = 4 + 3, 1 + 2 + 2 + 1
-    q = np.zeros(nq)
-    q[2] = 1.0
-    eye = np.eye(nq + nc)
-    pairs = np.zeros((1, 2), dtype=np.int64)
-    idx = np.array([0, 2, 5], dtype=np.int64)
-    newton_step(np.zeros(nq), np.zeros(nc), q, q, np.eye(nq), np.zeros(nq), np.zeros((nq, 2)), eye, pairs,
-                idx, idx + 1, np.array([2, 2, 2, 1, 2, 1, 4, 1, 1], dtype=np.int64),
-                np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3]))
-    constraint_max(q, 0.0, 2, 2, 2, 1, pairs, 2, True)
-    m, n = 2, 3
-    ints = np.array([2, 2, 2, 1, 2, 1, 4, 1, 1], dtype=np.int64)
-    floats = np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3, 0.0, 0.5, 0.5])
-    integrate(q.copy(), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nc), np.eye(nq), np.zeros(nq),
-              np.zeros((1, nq, 2)), np.zeros((n, 1)), np.zeros(n), np.arange(1, n + 1) * 1e-4, eye, pairs, idx,
-              idx + 1, ints, floats, np.array([1.0, 0.0, 0.1, np.inf, 1.0, 1e-8, 1.0]), np.array([0], dtype=np.int64),
-              np.ones(m), np.ones(m), np.zeros(m), np.zeros((1, m)), np.zeros((m * 2, 4)), np.zeros((n, m)), np.zeros((n, m)),
-              np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)), 0, 1)
-
-
-DONE, SELECT = 10, 11
-
-
-@njit(cache=True)
-def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_table, t_table, Jinv, pairs, px, py,
-              ints, floats, selection, active, omega, phi_max, dwell_until, modal_patterns, mass_gamma_frame,
-              rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, i0, i1):
-    """Steps i0..i1-1 of a run with tabulated loads and drive angles, recording as it goes.
+def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints, floats, selection, basis, bound,
+              rec, i0, i1):
+    """Steps i0..i1-1 of a run on tabulated time functions, recording as it goes.
 
     Returns (status, i, iterations, norms, previous_total): DONE after step i1-1; SELECT after step i
     when the basis may change its active set (the Python basis decides); REFRESH / NOT_CONVERGED /
     NOT_FINITE before step i, with the state left at step i-1.
-    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f, γ].
+    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f].
     selection = [rule (0 none, 1 predictive, 2 seed), threshold_abs, threshold_rel, previous total energy,
-    hysteresis (predictive: drop below threshold / hysteresis), constraint tolerance, deflection limit]; a
-    converged step whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound
-    Σ|δ_k| max|φ_k| exceeds the limit (TOO_LARGE) stops the run, step i not kept.
-    dwell_until: per mode, the first time at which it may be dropped.
+    hysteresis (predictive: drop below threshold / hysteresis), constraint tolerance]; a converged step
+    whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound Σ|δ_k| max|φ_k|
+    of a body exceeds its limit (TOO_LARGE) stops the run, step i not kept.
+    basis = (active modes, δ positions, ρ positions, frame positions, ω, dwell_until, modal patterns
+    (n_fn, m), M_γ,frame) of the body whose basis may change; bound = (δ positions, max|φ|/limit, body);
+    rec = (δ, δ̇, active, residual, energy, q positions, q record, v record, λ positions, λ record).
     """
-    d, r, ma = ints[0], ints[1], ints[3]
-    h, c_acc, bt = floats[0], floats[1], floats[2]
-    am, af, gm = floats[9], floats[10], floats[11]
-    nq, nl, m = q.size, load_patterns.shape[0], omega.size
-    n_rigid = d + r
+    active, delta_pos, rho_pos, frame_pos, omega, dwell_until, modal_patterns, mass_gamma_frame = basis
+    bound_pos, bound_w, bound_body = bound
+    rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, rq_pos, rec_q, rv_rec, rl_pos, rec_lam = rec
+    h, c_acc, bt, gm = floats[0], floats[1], floats[2], floats[4]
+    am, af = floats[9], floats[10]
+    nq, m = q.size, omega.size
+    nc = lam.size
+    ma = delta_pos.size
+    r = rho_pos.size
     rule = int(selection[0])
     thr_abs, thr_rel, previous_total, hysteresis = selection[1], selection[2], selection[3], selection[4]
     step_floats = floats[:9].copy()
     step_ints = ints.copy()
-    P = np.zeros((nq, r))
     a_new = np.empty(nq)
-    lam_new = np.empty(lam.size)
+    lam_new = np.empty(nc)
     q_base = np.empty(nq)
     v_base = np.empty(nq)
     acc_base = np.empty(nq)
+    n_bodies = 0
+    for k in range(bound_body.size):
+        n_bodies = max(n_bodies, bound_body[k] + 1)
+    body_bound = np.zeros(max(n_bodies, 1))
     iterations = 0
     norms = np.zeros(3)
     for i in range(i0, i1):
@@ -224,44 +209,47 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
             acc_base[k] = (af * a[k] - am * acc[k]) / (1 - am)
             a_new[k] = a[k]
         lam_new[:] = lam
-        P[:, :] = 0.0
-        for j in range(nl):
-            value = load_table[i, j]
-            if value != 0.0:                  # most DEM patterns are idle at any step
-                for row in range(nq):
-                    for c in range(r):
-                        P[row, c] += value * load_patterns[j, row, c]
-        step_floats[4] = theta_table[i]
-        status, its, norms = newton_step(a_new, lam_new, q_base, acc_base, mass, kdiag, P, Jinv, pairs, px, py,
+        F = F_table[i]
+        status, its, norms = newton_step(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
                                          step_ints, step_floats)
         iterations += its
         if status != CONVERGED:
             return status, i, iterations, norms, previous_total
-        step_ints[8] = 0
+        step_ints[3] = 0
         for k in range(nq):
             acc[k] = acc_base[k] + c_acc * a_new[k]
             q[k] = q_base[k] + h * h * bt * acc[k]
             v[k] = v_base[k] + h * gm * acc[k]
             a[k] = a_new[k]
         lam[:] = lam_new
-        rec_residual[i] = constraint_max(q, theta_table[i], d, r, ints[2], ma, pairs, ints[4], ints[5] != 0)
+        rec_residual[i] = constraint_max(q, F, P, nc)
         if not rec_residual[i] <= selection[5]:
             norms[1] = rec_residual[i]
             return CONSTRAINTS_VIOLATED, i, iterations, norms, previous_total
+        body_bound[:] = 0.0
+        for k in range(bound_pos.size):
+            body_bound[bound_body[k]] += abs(q[bound_pos[k]]) * bound_w[k]
+        for b in range(body_bound.size):
+            if body_bound[b] > 1.0:             # Σ|δ_k| max|φ_k| bounds every nodal deflection
+                norms[2] = body_bound[b]
+                return TOO_LARGE, i, iterations, norms, previous_total
+        for k in range(rq_pos.size):
+            if rq_pos[k] >= 0:
+                rec_q[i, k] = q[rq_pos[k]]
+                rv_rec[i, k] = v[rq_pos[k]]
+        for k in range(rl_pos.size):
+            if rl_pos[k] >= 0:
+                rec_lam[i, k] = lam[rl_pos[k]]
         total = 0.0
-        bound = 0.0
         for k in range(ma):
             mode = active[k]
-            bound += abs(q[n_rigid + k]) * phi_max[mode]
-            rec_delta[i, mode] = q[n_rigid + k]
-            rec_delta_dot[i, mode] = v[n_rigid + k]
+            dk, vk = q[delta_pos[k]], v[delta_pos[k]]
+            rec_delta[i, mode] = dk
+            rec_delta_dot[i, mode] = vk
             rec_active[i, mode] = True
-            e = 0.5 * v[n_rigid + k] ** 2 + 0.5 * (omega[mode] * q[n_rigid + k]) ** 2
+            e = 0.5 * vk * vk + 0.5 * (omega[mode] * dk) ** 2
             rec_energy[i, mode] = e
             total += e
-        if bound > selection[6]:             # Σ|δ_k| max|φ_k| bounds every nodal deflection
-            norms[2] = bound
-            return TOO_LARGE, i, iterations, norms, previous_total
         if rule == 0:
             continue
         thr = max(thr_abs, thr_rel * total)
@@ -276,21 +264,24 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
                         return SELECT, i, iterations, norms, previous_total
             continue
         # predictive: quasi-static modal load energy of every mode
-        a_frame = a[:n_rigid]
+        a_frame = np.empty(frame_pos.size)
+        for k in range(frame_pos.size):
+            a_frame[k] = a[frame_pos[k]]
         inertia = mass_gamma_frame @ a_frame
         change = False
-        nxt = min(i + 1, load_table.shape[0] - 1)     # the coming step's load is known: wake before it acts
+        nxt = min(i + 1, F_table.shape[0] - 1)     # the coming step's load is known: wake before it acts
+        F_next = F_table[nxt]
         for mode in range(m):
             f = 0.0
             f_next = 0.0
-            for j in range(nl):
-                if load_table[i, j] != 0.0:
-                    f += load_table[i, j] * modal_patterns[j, mode]
-                if load_table[nxt, j] != 0.0:
-                    f_next += load_table[nxt, j] * modal_patterns[j, mode]
+            for j in range(F.size):
+                if F[j] != 0.0:
+                    f += F[j] * modal_patterns[j, mode]
+                if F_next[j] != 0.0:
+                    f_next += F_next[j] * modal_patterns[j, mode]
             inertial = 0.0
             for c in range(r):
-                inertial += q[d + c] * inertia[mode * r + c]
+                inertial += q[rho_pos[c]] * inertia[mode * r + c]
             f -= inertial
             f_next -= inertial
             predicted = 0.5 * max(f * f, f_next * f_next) / (omega[mode] * omega[mode])
@@ -303,3 +294,26 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
             if change:
                 return SELECT, i, iterations, norms, previous_total
     return DONE, i1, iterations, norms, previous_total
+
+
+def warm_up():
+    """Compile (or load from the on-disk cache) outside any timed loop: a 1-coordinate spring."""
+    f64, i64 = np.zeros(0), np.zeros(0, dtype=np.int64)
+    one_i, one_f = np.zeros(1, dtype=np.int64), np.ones(1)
+    P = (np.eye(1), one_i, one_i, one_f, i64, i64, f64, i64, i64, i64, f64, i64, i64, f64, i64, i64, f64, i64,
+         i64, i64, f64, np.zeros(2, dtype=np.int64), i64, f64, np.zeros(2, dtype=np.int64))
+    n = 2
+    x = [np.zeros(1) for _ in range(5)]
+    ints = np.array([-1, -1, 2, 1], dtype=np.int64)
+    floats = np.array([1e-3, 1.0, 0.25, 1.0, 0.5, 0.0, 1e-10, 1e-15, 0.3, 0.0, 0.5])
+    m = 1
+    basis = (np.zeros(m, dtype=np.int64), i64, i64, i64, np.ones(m), np.zeros(m), np.zeros((1, m)), np.zeros((0, 0)))
+    bound = (i64, f64, i64)
+    rec = (np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)),
+           i64, np.zeros((n, 0)), np.zeros((n, 0)), i64, np.zeros((n, 0)))
+    integrate(x[0], x[1], x[2], x[3], np.zeros(0), P, np.ones((n, 1)), np.arange(1, n + 1) * 1e-3, np.eye(1),
+              np.zeros(1, dtype=np.int64), i64, i64, ints, floats, np.array([0.0, 0.0, 0.1, np.inf, 1.0, 1e-8]),
+              basis, bound, rec, 0, 1)
+    newton_step(np.zeros(1), np.zeros(0), np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), P, np.eye(1),
+                np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:9])
+    constraint_max(np.zeros(1), np.ones(1), P, 0)

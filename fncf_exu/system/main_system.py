@@ -74,291 +74,358 @@ def time_step_settings(dt, t_end, t_start=0.0):
     return settings
 
 
-# ---- items of a system --------------------------------------------------------------------------
-@dataclass(eq=False)
-class ObjectFNCF:
-    """An FNCF flexible body of ``model`` in ``form`` (auto | 3d | planar | compact)."""
-    model: object
-    form: str = "auto"
-    initialModalCoordinates: np.ndarray = None      # δ(0), all modes
-    initialModalVelocities: np.ndarray = None       # δ̇(0)
+# ---- the system -------------------------------------------------------------------------------------
+from fncf_exu.items.object_fncf import ObjectFNCF  # noqa: E402,F401
+from fncf_exu.items.object_ground import ObjectGround  # noqa: E402
+from fncf_exu.items.object_rigid_body import ObjectRigidBody, ObjectRigidBody2D  # noqa: E402,F401
+from fncf_exu.items.object_mass_point import ObjectMassPoint, ObjectMassPoint2D  # noqa: E402,F401
+from fncf_exu.items.pinned_reference import PinnedReference  # noqa: E402,F401
+from fncf_exu.items.prescribed_rotation import PrescribedRotation  # noqa: E402,F401
+from fncf_exu.items.load_body_nodal import LoadBodyNodal, LoadBodyNodalTable  # noqa: E402,F401
+from fncf_exu.items.sensors import SensorNodeDeflection  # noqa: E402,F401
+from fncf_exu.system.assembly import Assembler, FullProblem, check_function_values  # noqa: E402
 
-
-@dataclass(eq=False)
-class PinnedReference:
-    """Fixes the body's reference point (the mesh origin): q_t = 0."""
-    body: int = 0
-
-
-@dataclass(eq=False)
-class PrescribedRotation:
-    """Prescribes the frame angle θ(t) about z with one scalar constraint ρ₁cos θ − ρ₀ sin θ = 0.
-
-    ``drive`` offers angle(t), angular_velocity(t), angular_acceleration(t).
-    """
-    drive: object
-    body: int = 0
-
-
-@dataclass(eq=False)
-class LoadBodyNodal:
-    """A body-frame :class:`~fncf_exu.rotor.loads.NodalLoad` (one magnitude, a fixed nodal pattern)."""
-    load: object
-    body: int = 0
-
-    # Every load item offers unit patterns and their magnitudes: Q(t) = Σ_j value_j(t) · pattern_j ρ.
-    @property
-    def nodes(self):
-        return self.load.nodes
-
-    def unit_forces(self):
-        """[(nodes, (k, 2) body-frame forces)] per unit magnitude, one entry per pattern."""
-        return [(self.load.nodes, self.load.weights[:, None] * self.load.direction)]
-
-    def values(self, t):
-        return [self.load.value(t)]
-
-    def table(self, times):
-        """(N, patterns) magnitudes on a time grid; non-finite entries are reported by the caller."""
-        return np.array([[self.load.magnitude(t)] for t in times], dtype=float).reshape(len(times), 1)
-
-    def describe(self, j):
-        return f"load on nodes {self.load.nodes.tolist()}"
-
-
-@dataclass(eq=False)
-class LoadBodyNodalTable:
-    """Body-frame nodal forces given per step: ``forces[i]`` (k, 2) act on ``nodes`` during step i, the
-    step that ends at ``times[i]`` (e.g. DEM contact forces averaged over the structural step)."""
-    nodes: np.ndarray
-    times: np.ndarray
-    forces: np.ndarray
-    body: int = 0
-
-    def __post_init__(self):
-        self.nodes = np.asarray(self.nodes, dtype=int)
-        self.times = np.asarray(self.times, dtype=float)
-        self.forces = np.asarray(self.forces, dtype=float)
-        if self.forces.shape != (self.times.size, self.nodes.size, 2):
-            raise LoadError(f"forces must have shape (steps, nodes, 2) = ({self.times.size}, {self.nodes.size}, 2), "
-                            f"got {self.forces.shape}")
-
-    def unit_forces(self):
-        out = []
-        for node in self.nodes:
-            for axis in range(2):
-                unit = np.zeros((1, 2))
-                unit[0, axis] = 1.0
-                out.append((np.array([node]), unit))
-        return out
-
-    def _row(self, t):
-        if t <= self.times[0]:
-            return 0              # the initial accelerations see the first step's load
-        i = int(np.searchsorted(self.times, t - 1e-9 * max(1.0, abs(t))))
-        if i >= self.times.size or abs(self.times[i] - t) > 1e-9 * max(1.0, abs(t)):
-            raise LoadError(f"tabulated load has no step ending at t={t!r} "
-                            f"(steps end at {self.times[0]!r} … {self.times[-1]!r})")
-        return i
-
-    def values(self, t):
-        return self.forces[self._row(t)].ravel()
-
-    def table(self, times):
-        rows = [self._row(t) for t in times]
-        return self.forces[rows].reshape(len(times), -1)
-
-    def describe(self, j):
-        return f"tabulated load on node {int(self.nodes[j // 2])}"
-
-
-@dataclass(eq=False)
-class SensorNodeDeflection:
-    """Body-frame deflection (2,) of a mesh node."""
-    node: int
-    body: int = 0
+BODY_KINDS = ("fncf", "rigid", "point", "ground")
 
 
 class MainSystem:
-    """Holds one FNCF body with its constraints, loads and sensors (``mbs`` in Exudyn's words)."""
+    """A multibody system in Exudyn's words (``mbs``): objects (bodies, joints, connectors), markers, loads,
+    sensors. ``Assemble`` assigns coordinate and multiplier ranges and sums the items' contributions; any
+    later ``Add*`` invalidates what was assembled (and every problem and factorisation cached from it).
+    """
 
     def __init__(self):
-        self.objects, self.constraints, self.loads, self.sensors = [], [], [], []
-        self.body = None
-        self.form = None
-        self._load_values_t = None
+        self.objects, self.markers, self.loads, self.sensors = [], [], [], []
+        self.version = 0
+        self._assembled = None
+        self._problems = OrderedDict()
+        self.sensor_data = {}
+
+    # ---- adding items ----------------------------------------------------------------------------
+    def _changed(self):
+        self.version += 1
+        self._assembled = None
+        self._problems = OrderedDict()
 
     def AddObject(self, item):
-        if not isinstance(item, ObjectFNCF):
-            raise SettingsError(f"AddObject expects ObjectFNCF, got {type(item).__name__}")
-        if self.objects:
-            raise SettingsError("this system holds one FNCF body; a second body is not supported yet")
+        """Add a body, joint or connector; returns its object number."""
+        if isinstance(item, (type, type(None))) or not hasattr(item, "assemble"):
+            raise SettingsError(f"AddObject expects a body, joint or connector item, got {type(item).__name__}")
+        self._changed()
         self.objects.append(item)
         return len(self.objects) - 1
 
-    def AddConstraint(self, item):
-        self.constraints.append(item)
-        return len(self.constraints) - 1
+    AddConstraint = AddObject          # joints and drives are objects, as in Exudyn
+
+    def AddMarker(self, item):
+        if not hasattr(item, "position"):
+            raise SettingsError(f"AddMarker expects a marker item, got {type(item).__name__}")
+        self._changed()
+        self.markers.append(item)
+        return len(self.markers) - 1
 
     def AddLoad(self, item):
-        nodes = item.nodes
-        n = self.objects[item.body].model.n_nodes
-        if nodes.min() < 0 or nodes.max() >= n:
-            raise LoadError(f"load refers to node {int(nodes.max() if nodes.max() >= n else nodes.min())}, "
-                            f"the mesh has nodes 0..{n - 1}")
+        if not hasattr(item, "assemble"):
+            raise SettingsError(f"AddLoad expects a load item, got {type(item).__name__}")
+        if hasattr(item, "check"):
+            item.check(self)
+        self._changed()
         self.loads.append(item)
         return len(self.loads) - 1
 
     def AddSensor(self, item):
-        n = self.objects[item.body].model.n_nodes
-        if not 0 <= item.node < n:
-            raise SettingsError(f"sensor node {item.node!r} is not in the mesh (0..{n - 1})")
+        if not hasattr(item, "evaluate"):
+            raise SettingsError(f"AddSensor expects a sensor item, got {type(item).__name__}")
+        item.check(self)
+        self._changed()
         self.sensors.append(item)
         return len(self.sensors) - 1
 
+    # ---- lookups for items -----------------------------------------------------------------------
+    def object_of(self, number, referrer=None):
+        """The body with object number ``number``."""
+        ok = isinstance(number, (int, np.integer)) and 0 <= number < len(self.objects)
+        item = self.objects[number] if ok else None
+        if item is None or getattr(item, "kind", None) not in BODY_KINDS:
+            what = f"{type(referrer).__name__} refers to" if referrer is not None else "reference to"
+            raise SettingsError(f"{what} body {number!r}, which is not a body of this system "
+                                f"(bodies: {[i for i, o in enumerate(self.objects) if getattr(o, 'kind', None) in BODY_KINDS]})")
+        return item
+
+    def marker_of(self, number, referrer=None):
+        if not (isinstance(number, (int, np.integer)) and 0 <= number < len(self.markers)):
+            raise SettingsError(f"{type(referrer).__name__} refers to marker {number!r}; the system has markers "
+                                f"0..{len(self.markers) - 1}")
+        return self.markers[number]
+
+    def item_of(self, number, referrer=None):
+        if not (isinstance(number, (int, np.integer)) and 0 <= number < len(self.objects)):
+            raise SettingsError(f"{type(referrer).__name__} refers to object {number!r}; the system has objects "
+                                f"0..{len(self.objects) - 1}")
+        return self.objects[number]
+
+    def item_number(self, item):
+        for group in (self.objects, self.loads, self.markers, self.sensors):
+            for i, x in enumerate(group):
+                if x is item:
+                    return i
+        return -1
+
+    def coordinate_index(self, body):
+        return self._ranges[body]
+
+    def initial_value(self, a, b=None):
+        """An affine map's value (or two maps' dot product) at the initial coordinates."""
+        x = a.value(self._q0)
+        return x if b is None else float(x @ b.value(self._q0))
+
+    def claim_rotation(self, body, item):
+        if body in self._rotation_claims:
+            raise SettingsError(f"body {body} has two drives on its rotation: {type(self._rotation_claims[body]).__name__}"
+                                f" and {type(item).__name__}")
+        self._rotation_claims[body] = item
+
+    def claim_coordinates(self, cols, item):
+        for c in np.asarray(cols).tolist():
+            if c in self._coordinate_claims and getattr(item, "offsetUserFunction", None) is not None:
+                raise SettingsError(f"coordinate {c} is prescribed twice ({type(item).__name__})")
+            self._coordinate_claims.setdefault(c, item)
+
+    # ---- assembly -----------------------------------------------------------------------------------
+    @property
+    def body(self):
+        """The FNCF body whose modal basis a basis selection works on (the first FNCF body)."""
+        return None if self._assembled is None else self._assembled.basis_fncf
+
+    @property
+    def form(self):
+        return None if self.body is None else self.body.form
+
     def Assemble(self):
-        if not self.objects:
-            raise SettingsError("the system has no body; call mbs.AddObject(ObjectFNCF(...)) first")
-        obj = self.objects[0]
-        self.form = resolve_form(obj.form, planar_scene=True)   # every item here lies in the xy plane
-        self.body = FNCFBody(obj.model, self.form)
-        self.pinned = any(isinstance(c, PinnedReference) for c in self.constraints)
-        drives = [c for c in self.constraints if isinstance(c, PrescribedRotation)]
-        if len(drives) > 1:
-            raise SettingsError("only one PrescribedRotation per body")
-        self.drive = drives[0].drive if drives else None
+        bodies = [i for i, o in enumerate(self.objects) if getattr(o, "kind", None) in BODY_KINDS]
+        if not [i for i in bodies if self.objects[i].kind != "ground"]:
+            raise SettingsError("the system has no body with mass; add one with mbs.AddObject(...)")
+        planar = self._planar_scene()
+        for i in bodies:
+            self.objects[i].resolve(planar)
+        ranges, n = {}, 0
+        for i in bodies:
+            k = self.objects[i].n_coordinates
+            ranges[i] = np.arange(n, n + k)
+            n += k
+        self._ranges = ranges
+        self._rotation_claims, self._coordinate_claims = {}, {}
+        self._q0, self._v0 = np.zeros(n), np.zeros(n)
+        for i in bodies:
+            self._q0[ranges[i]], self._v0[ranges[i]] = self.objects[i].initial_coordinates()
+        asm = Assembler(n)
+        for i in bodies:
+            self.objects[i].assemble(asm, ranges[i])
+        for i, item in enumerate(self.objects):
+            if i not in ranges:
+                item.assemble(self, asm)
+        for item in self.loads:
+            item.assemble(self, asm)
+        full = FullProblem(asm, None)
+        for i in bodies:
+            if self.objects[i].kind == "fncf" and not np.any(full.mass[np.ix_(ranges[i], ranges[i])]):
+                raise SettingsError(f"body {i} has no mass")
+        fncf = [i for i in bodies if self.objects[i].kind == "fncf"]
+        self.basis_body = fncf[0] if fncf else None
+        self.full, self.asm = full, asm
+        self.modal_loads = asm.modal_loads
+        for s in self.sensors:
+            s.check(self)
+        self._check_redundant(full)
+        self._problems = OrderedDict()
+        self._assembled = SimpleNamespace(version=self.version, basis_fncf=self.objects[fncf[0]].body if fncf else None,
+                                          planar=planar)
+        self._equivariance(bodies)
+        self._load_values_t = None
         return self
 
-    def load_values(self, t):
-        """Magnitudes of every load at t, evaluated once per t for all active sets."""
-        if self._load_values_t != t:
-            self._load_values = np.array([v for item in self.loads for v in item.values(t)], dtype=float)
-            self._load_values_t = t
-        return self._load_values
+    def _planar_scene(self):
+        dims = {getattr(o, "dim", None) for o in self.objects if getattr(o, "kind", None) in ("rigid", "point")}
+        forms = {getattr(o, "form", "auto") for o in self.objects if getattr(o, "kind", None) == "fncf"}
+        spatial = (3 in dims) or ("3d" in forms) or any(getattr(o, "dimension", 2) == 3 for o in self.objects)
+        if spatial and ("planar" in forms or "compact" in forms):
+            raise SettingsError("a planar FNCF form (compact/planar) cannot live in a 3D scene; use form='3d'")
+        return not spatial
 
+    def _check_redundant(self, full):
+        """An overconstrained system has a rank-deficient C_q at the initial state: name its redundant rows."""
+        if full.nc == 0:
+            return
+        F = np.array([f.value(0.0) if f.value is not None else 0.0 for f in full.functions])
+        arrays = full.reduced(np.arange(full.nq), np.arange(full.nc))
+        C = arrays.constraint_jacobian(F, self._q0)
+        if full.nc > full.nq:
+            raise SettingsError(f"overconstrained system: {full.nc} constraints on {full.nq} coordinates")
+        s = np.linalg.svd(C, compute_uv=False)
+        tol = 1e-10 * max(1.0, s[0])
+        rank = int(np.sum(s > tol))
+        if rank < full.nc:
+            redundant, basis_rows = [], []
+            for row in range(full.nc):
+                trial = C[basis_rows + [row]]
+                if np.linalg.matrix_rank(trial, tol) > len(basis_rows):
+                    basis_rows.append(row)
+                else:
+                    redundant.append(row)
+            owners = sorted({type(full.row_owner[r]).__name__ + f" {self.item_number(full.row_owner[r])}"
+                             for r in redundant})
+            raise SettingsError(f"overconstrained system: constraint rows {redundant} are redundant "
+                                f"(C_q has rank {rank} for {full.nc} rows; from {', '.join(owners)})")
+
+    def _equivariance(self, bodies):
+        """The frame-rotation reuse of one factorisation is exact only for a single planar body whose every
+        joint and load turns with its frame (pin at the reference point, drive, body-frame loads)."""
+        self.rotation = None
+        movable = [i for i in bodies if self.objects[i].kind != "ground"]
+        if len(movable) != 1 or self.objects[movable[0]].kind not in ("fncf",):
+            return
+        items = [o for i, o in enumerate(self.objects) if i not in self._ranges] + self.loads
+        if not all(getattr(o, "equivariant", False) for o in items):
+            return
+        b = movable[0]
+        obj, idx = self.objects[b], self._ranges[b]
+        xs = list(idx[obj.rotating_pairs()])
+        rows = list(obj.rotating_rows()) + [r for o in items if hasattr(o, "rotating_rows") for r in o.rotating_rows()]
+        rho = idx[obj.rotation_index()]
+        self.rotation = SimpleNamespace(coords=np.array(xs, dtype=np.int64), rows=np.array(rows, dtype=np.int64),
+                                        cos=int(rho[0]), sin=int(rho[1]))
+
+    def _require_assembled(self):
+        if self._assembled is None or self._assembled.version != self.version:
+            self.Assemble()
+
+    # ---- problems on active sets ------------------------------------------------------------------
     def problem(self, active_modes):
-        """The equations on one active set; cached (bounded), so returning to a set costs nothing."""
+        """The equations on one active set of the basis body; cached (bounded) until the system changes."""
+        self._require_assembled()
         key = None if active_modes is None else tuple(int(k) for k in active_modes)
-        cache = self.__dict__.setdefault("_problems", OrderedDict())
+        cache = self._problems
         problem = cache.get(key)
         if problem is None:
-            problem = cache[key] = AssembledProblem(self, self.body.layout(active_modes))
+            problem = cache[key] = Problem(self, active_modes)
             while len(cache) > 64:
                 cache.popitem(last=False)
         cache.move_to_end(key)
         return problem
 
+    def function_values(self, t):
+        """Every time function at t, once per t for all active sets."""
+        if self._load_values_t != t:
+            self._load_values = np.array([f.value(t) for f in self.full.functions], dtype=float)
+            self._load_values_t = t
+        return self._load_values
 
-class AssembledProblem:
-    """Equations of one system on one active mode set, in the integrator's protocol."""
+    def function_rates(self, t):
+        return np.array([f.d1(t) for f in self.full.functions])
 
-    def __init__(self, mbs, lay):
-        self.mbs, self.body, self.lay = mbs, mbs.body, lay
-        self.key = (id(mbs), tuple(lay.active_modes))
-        self.active_modes = lay.active_modes
-        self.n_rigid = self.body.d + self.body.r
-        self.mass = lay.mass
-        self.kdiag = lay.stiffness_diag
-        d = self.body.d
-        self.n_pin = d if mbs.pinned else 0
-        self.n_drive = 1 if mbs.drive is not None else 0
-        self.nc = lay.nc + self.n_pin + self.n_drive
-        full = mbs.__dict__.get("_full_load_patterns")
-        if full is None:                      # built once on the full set; every active set selects rows
-            full_lay = self.body.layout(None)
-            units = [u for item in mbs.loads for u in item.unit_forces()]
-            full = mbs._full_load_patterns = np.array(
-                [self.body.body_load_matrix(full_lay, nodes, forces) for nodes, forces in units]
-            ).reshape(len(units), full_lay.nq, self.body.r)
-        self.load_patterns = np.ascontiguousarray(full[:, lay.full_index, :])
-        self._patterns_flat = self.load_patterns.reshape(self.load_patterns.shape[0], lay.nq * self.body.r)
-        self._load_t = None
-        self._rotating_pairs()
+    def function_accelerations(self, t):
+        return np.array([f.d2(t) for f in self.full.functions])
 
-    def _rotating_pairs(self):
-        """Index pairs (x, y) of the stacked [q; λ] that turn with the frame: t, columns of A, γ_k, their multipliers."""
-        lay, d = self.lay, self.body.d
-        L = self.body.spec.column_length
-        xs = [lay.t[0]] + list(lay.rho[0::L]) + list(lay.gamma[0::L])
-        nq = lay.nq
-        bil = nq + lay.n_orth + np.arange(lay.n_bilinear)
-        xs += list(bil[0::L])
-        if self.n_pin:
-            xs.append(nq + lay.nc)
-        self._px = np.array(xs, dtype=int)
-        self._py = self._px + 1
+    def tabulate(self, times):
+        owners = {}
+        return check_function_values(self.full.functions, times, owners)
 
-    @property
-    def modal_patterns(self):
-        """(n_loads, m): φ_kᵀ (w e) of each body-frame load per unit magnitude, every mode."""
-        self.modal_load(0.0, None) if "_modal_load_patterns" not in self.mbs.__dict__ else None
-        return self.mbs._modal_load_patterns
+    def constant_load(self):
+        qc = self.full.q_const
+        Q = np.zeros(self.full.nq)
+        np.add.at(Q, qc["row"][qc["fn"] == 0], qc["coef"][qc["fn"] == 0])
+        return Q
 
-    def full_problem(self):
-        return self.mbs.problem(None)
+    def initial_q_full(self):
+        return self._q0
 
-    @property
-    def unknown_index(self):
-        """Positions of this set's [q; λ] inside the full set's [q; λ]."""
-        idx = getattr(self, "_unknown_index", None)
-        if idx is None:
-            lay, body = self.lay, self.body
-            nq_full = body.nq_full
-            bilinear = lay.n_orth + (body.r * lay.active_modes[:, None] + np.arange(body.r)).ravel()
-            tail = lay.n_orth + body.m * body.r + np.arange(self.n_pin + self.n_drive)
-            idx = self._unknown_index = np.concatenate([lay.full_index, nq_full + np.arange(lay.n_orth),
-                                                        nq_full + bilinear, nq_full + tail])
-        return idx
+    def GetSensorStoredData(self, sensor):
+        """[t, values…] rows of a sensor after ``SolveDynamic`` (Exudyn's layout)."""
+        if sensor not in self.sensor_data:
+            raise SettingsError(f"sensor {sensor!r} has no stored data: run SolveDynamic first")
+        return self.sensor_data[sensor]
 
-    def modal_load(self, t, state):
-        """f_k for every mode (m,): φ_kᵀ f̄ of the body-frame loads minus the inertia of the frame's
-        acceleration, ρᵀ M_{γ_k, frame} q̈_frame. Quasi-statically δ_k = f_k / ω_k²."""
-        body, lay = self.body, self.lay
-        patterns = self.mbs.__dict__.get("_modal_load_patterns")
-        if patterns is None:
-            modes = body.model.mode_vectors()
-            units = [u for item in self.mbs.loads for u in item.unit_forces()]
-            patterns = np.array([np.einsum("mkc,kc->m", modes[:, nodes, :], forces) for nodes, forces in units])
-            self.mbs._modal_load_patterns = patterns.reshape(len(units), body.m)
-            patterns = self.mbs._modal_load_patterns
-        values = self.mbs.load_values(t)
-        f = values @ patterns if values.size else np.zeros(body.m)
-        if state is None:
-            return f
-        rho = state.q[lay.rho]
-        inertia = (body.mass_gamma_frame @ state.a[:self.n_rigid]).reshape(body.m, body.r) @ rho
-        return f - inertia
 
-    def modal_load_rate(self, t, t_previous):
-        """ḟ_k of the external loads by a backward difference (zero at the first step)."""
-        if t_previous is None:
-            return np.zeros(self.body.m)
-        self.modal_load(t, None)
-        values = self.mbs.load_values(t)
-        values_previous = np.array([v for item in self.mbs.loads for v in item.values(t_previous)], dtype=float)
-        return (values - values_previous) @ self.mbs._modal_load_patterns / (t - t_previous)
+class Problem:
+    """The system's equations on one active set of its basis body, in the integrator's protocol."""
 
-    def drive_angle(self, t):
-        return float(self.mbs.drive.angle(t)) if self.n_drive else 0.0
+    def __init__(self, mbs, active_modes):
+        full = mbs.full
+        self.mbs = mbs
+        keep_q, keep_c = np.arange(full.nq), np.arange(full.nc)
+        self.body = body = mbs.body
+        if body is not None:
+            b = mbs.basis_body
+            obj = mbs.objects[b]
+            lay = body.layout(active_modes)
+            full_lay = body.layout(None)
+            start = mbs.coordinate_index(b)[0]
+            drop_q = np.setdiff1d(full_lay.full_index, lay.full_index) + start
+            drop_modes = np.setdiff1d(np.arange(body.m), lay.active_modes)
+            drop_c = obj.rows[full_lay.n_orth + (body.r * drop_modes[:, None] + np.arange(body.r)).ravel()]
+            keep_q, keep_c = np.setdiff1d(keep_q, drop_q), np.setdiff1d(keep_c, drop_c)
+            self.lay = _shifted(lay, start)
+            self.active_modes = lay.active_modes
+            self.body_slice = slice(start, start + lay.nq)
+        else:
+            self.lay, self.active_modes = None, np.zeros(0, dtype=int)
+        self.arrays = A = full.reduced(keep_q, keep_c)
+        self.key = (id(mbs), mbs.version, tuple(self.active_modes))
+        self.mass, self.damping, self.stiffness = A.mass, A.damping, A.stiffness
+        self.nq, self.nc = A.nq, A.nc
+        group = np.zeros(full.nq, dtype=np.int64)
+        for i, o in enumerate(mbs.objects):
+            if getattr(o, "kind", None) == "fncf":
+                group[mbs.coordinate_index(i)[o.flexible_index()]] = 1
+        self.group = np.ascontiguousarray(group[keep_q])
+        self.n_rigid = int(np.sum(self.group == 0))
+        rot = mbs.rotation
+        if rot is not None:
+            px_full = np.concatenate([rot.coords, full.nq + rot.rows])
+            pos = np.concatenate([A.qmap, np.where(A.cmap >= 0, A.nq + A.cmap, -1)])
+            px = pos[px_full]
+            keep = px >= 0
+            self._px = np.ascontiguousarray(px[keep]).astype(np.int64)
+            full_y = np.concatenate([rot.coords + 1, full.nq + rot.rows + 1])
+            self._py = np.ascontiguousarray(pos[full_y][keep]).astype(np.int64)
+            self._rot = (int(A.qmap[rot.cos]), int(A.qmap[rot.sin]))
+        else:
+            self._px = self._py = np.zeros(0, dtype=np.int64)
+            self._rot = (-1, -1)
 
-    def kernel_data(self):
-        """Flat arrays and sizes for :func:`fncf_exu.solvers.kernels.newton_step`."""
-        kd = getattr(self, "_kernel_data", None)
-        if kd is None:
-            spec = self.body.spec
-            kd = self._kernel_data = SimpleNamespace(
-                mass=np.ascontiguousarray(self.mass), kdiag=self.kdiag, d=spec.d, r=spec.r, L=spec.column_length,
-                ma=self.lay.ma, pairs=np.array(spec.orthonormal_pairs, dtype=np.int64), n_pin=self.n_pin,
-                has_drive=bool(self.n_drive), px=self._px.astype(np.int64), py=self._py.astype(np.int64),
-                n_rigid=self.n_rigid)
-        return kd
+    # ---- the protocol of fncf_exu.solvers.generalized_alpha ---------------------------------------
+    def F(self, t):
+        return self.mbs.function_values(t)
+
+    def residual(self, t, q, a, lam, v=None):
+        A, F = self.arrays, self.F(t)
+        r = self.mass @ a + self.stiffness @ q - A.loads(F, q) + A.constraint_jacobian_T_times(F, q, lam)
+        if v is not None and A.d_coo[0].size:
+            r += self.damping @ v
+        return r
+
+    def constraints(self, t, q):
+        return self.arrays.constraints(self.F(t), q)
+
+    def jacobians(self, t, q, lam):
+        """(K_t, C_q): K_t = ∂(K q + C_qᵀ λ − Q)/∂q (the damping matrix is separate)."""
+        A, F = self.arrays, self.F(t)
+        Kt = self.stiffness + A.constraint_hessian(lam) - A.load_jacobian(F)
+        return Kt, A.constraint_jacobian(F, q)
+
+    def acceleration_constraint_term(self, t, q, v):
+        m = self.mbs
+        return self.arrays.acceleration_term(m.function_rates(t), m.function_accelerations(t), q, v)
+
+    def velocity_constraint_term(self, t, q):
+        return self.arrays.constraint_rate(self.mbs.function_rates(t), q)
 
     def frame_angle(self, q):
-        rho = q[self.lay.rho]
-        return float(np.arctan2(rho[1], rho[0]))
+        c, s = self._rot
+        return float(np.arctan2(q[s], q[c])) if c >= 0 else 0.0
 
     def rotate(self, x, phi):
-        if phi == 0.0:
+        if phi == 0.0 or self._px.size == 0:
             return x
         c, s = np.cos(phi), np.sin(phi)
         out = x.copy()
@@ -367,114 +434,140 @@ class AssembledProblem:
         out[self._py] = s * xa + c * ya
         return out
 
-    def load_matrix(self, t):
-        """P(t) with Q = P ρ (body-frame loads)."""
-        if self._load_t != t:
-            values = self.mbs.load_values(t)
-            self._P = (values @ self._patterns_flat).reshape(self.lay.nq, self.body.r) if values.size else \
-                np.zeros((self.lay.nq, self.body.r))
-            self._load_t = t
-        return self._P
+    def full_problem(self):
+        return self.mbs.problem(None)
 
-    def residual(self, t, q, a, lam):
-        lay = self.lay
-        r = self.mass @ a + self.kdiag * q - self.load_matrix(t) @ q[lay.rho]
-        r += self.body.constraint_jacobian_T_times(lay, q, lam[:lay.nc])
-        k = lay.nc
-        if self.n_pin:
-            r[lay.t] += lam[k:k + self.n_pin]
-            k += self.n_pin
-        if self.n_drive:
-            th = self.mbs.drive.angle(t)
-            r[lay.rho[0]] -= np.sin(th) * lam[k]
-            r[lay.rho[1]] += np.cos(th) * lam[k]
-        return r
+    @property
+    def unknown_index(self):
+        """Positions of this set's [q; λ] inside the full set's [q; λ]."""
+        A = self.arrays
+        return np.concatenate([A.keep_q, self.mbs.full.nq + A.keep_c])
 
-    def constraints(self, t, q):
-        lay = self.lay
-        parts = [self.body.constraints(lay, q)]
-        if self.n_pin:
-            parts.append(q[lay.t])
-        if self.n_drive:
-            th = self.mbs.drive.angle(t)
-            rho = q[lay.rho]
-            parts.append([rho[1] * np.cos(th) - rho[0] * np.sin(th)])
-        return np.concatenate(parts)
+    def kernel_data(self):
+        """The tuple of arrays :mod:`fncf_exu.solvers.kernels` evaluates."""
+        kd = getattr(self, "_kernel_data", None)
+        if kd is None:
+            A = self.arrays
+            cq, cl, cc, ql, qc = A.c_quad, A.c_lin, A.c_const, A.q_lin, A.q_const
+            c = np.ascontiguousarray
+            kd = self._kernel_data = (
+                c(self.mass), *(c(x) for x in A.k_coo), *(c(x) for x in A.d_coo),
+                c(cq["row"]), c(cq["j"]), c(cq["k"]), c(cq["coef"]), c(cl["row"]), c(cl["j"]), c(cl["coef"]),
+                c(cl["fn"]), c(cc["row"]), c(cc["coef"]), c(cc["fn"]), c(ql["row"]), c(ql["j"]), c(ql["coef"]),
+                A.q_lin_ptr, c(qc["row"]), c(qc["coef"]), A.q_const_ptr)
+        return kd
 
-    def jacobians(self, t, q, lam):
-        lay = self.lay
-        Kt = self.body.constraint_hessian(lay, lam[:lay.nc])
-        Kt[np.diag_indices(lay.nq)] += self.kdiag
-        Kt[:, lay.rho] -= self.load_matrix(t)
-        rows = [self.body.constraint_jacobian(lay, q)]
-        if self.n_pin:
-            pin = np.zeros((self.n_pin, lay.nq))
-            pin[np.arange(self.n_pin), lay.t] = 1.0
-            rows.append(pin)
-        if self.n_drive:
-            th = self.mbs.drive.angle(t)
-            row = np.zeros((1, lay.nq))
-            row[0, lay.rho[0]], row[0, lay.rho[1]] = -np.sin(th), np.cos(th)
-            rows.append(row)
-        return Kt, np.vstack(rows)
+    def initial_coordinates(self, t=None):
+        """(q, v) of this active set from the bodies' initial states (inactive modes start at zero)."""
+        m = self.mbs
+        return m._q0[self.arrays.keep_q].copy(), m._v0[self.arrays.keep_q].copy()
 
-    def acceleration_constraint_term(self, t, q, v):
-        lay = self.lay
-        parts = [self.body.constraint_velocity_term(lay, v)]
-        if self.n_pin:
-            parts.append(np.zeros(self.n_pin))
-        if self.n_drive:
-            drive = self.mbs.drive
-            th, w, dw = drive.angle(t), drive.angular_velocity(t), drive.angular_acceleration(t)
-            c, s = np.cos(th), np.sin(th)
-            rho, rho_d = q[lay.rho], v[lay.rho]
-            parts.append([-2 * w * (rho_d[1] * s + rho_d[0] * c) - dw * (rho[1] * s + rho[0] * c)
-                          - w * w * (rho[1] * c - rho[0] * s)])
-        return np.concatenate(parts)
+    # ---- what the variable basis asks -------------------------------------------------------------
+    @property
+    def modal_patterns(self):
+        """(n_fn, m): φ_kᵀ f̄ of every body-frame load on the basis body per unit magnitude, every mode."""
+        mp = getattr(self.mbs, "_modal_patterns", None)
+        if mp is None or mp.shape[0] != len(self.mbs.full.functions):
+            m = 0 if self.body is None else self.body.m
+            mp = np.zeros((len(self.mbs.full.functions), m))
+            for b, fn, pattern in self.mbs.modal_loads:
+                if b == self.mbs.basis_body:
+                    mp[fn] += pattern
+            self.mbs._modal_patterns = mp
+        return mp
 
-    def initial_coordinates(self, t, delta=None, delta_dot=None):
-        """Consistent (q, v) at time t with the drive's angle and rate and the given modal state."""
-        body, lay, spec = self.body, self.lay, self.body.spec
-        theta = self.mbs.drive.angle(t) if self.mbs.drive else 0.0
-        omega = self.mbs.drive.angular_velocity(t) if self.mbs.drive else 0.0
-        delta = np.zeros(lay.ma) if delta is None else np.asarray(delta, dtype=float)[lay.active_modes]
-        delta_dot = np.zeros(lay.ma) if delta_dot is None else np.asarray(delta_dot, float)[lay.active_modes]
-        q = body.initial_coordinates(lay, theta, delta)
-        rho = spec.rho_of_angle(theta)
-        rho_dot = omega * spec.rho_of_angle(theta + np.pi / 2) if spec.name == "compact" else \
-            omega * _planar_rotation_rate(spec, theta)
-        v = np.zeros(lay.nq)
-        v[lay.rho] = rho_dot
-        v[lay.delta] = delta_dot
-        v[lay.gamma] = (np.outer(delta_dot, rho) + np.outer(delta, rho_dot)).ravel()
-        return q, v
+    def modal_load(self, t, state):
+        """f_k for every mode (m,): φ_kᵀ f̄ of the body-frame loads minus the inertia of the frame's
+        acceleration, ρᵀ M_{γ_k, frame} q̈_frame. Quasi-statically δ_k = f_k / ω_k²."""
+        body, lay = self.body, self.lay
+        f = self.F(t) @ self.modal_patterns
+        if state is None:
+            return f
+        rho = state.q[lay.rho]
+        frame = np.concatenate([lay.t, lay.rho])
+        inertia = (body.mass_gamma_frame @ state.a[frame]).reshape(body.m, body.r) @ rho
+        return f - inertia
+
+    def modal_load_rate(self, t, t_previous):
+        """ḟ_k of the external loads by a backward difference (zero at the first step)."""
+        if t_previous is None:
+            return np.zeros(self.body.m)
+        now = self.F(t) @ self.modal_patterns
+        before = np.array([f.value(t_previous) for f in self.mbs.full.functions]) @ self.modal_patterns
+        return (now - before) / (t - t_previous)
+
+    def coordinate_energy(self, q, v):
+        lay = self.body.layout(self.active_modes)
+        return self.body.coordinate_energy(lay, q[self.body_slice], v[self.body_slice])
+
+    def basis_data(self, dwell):
+        """The ``basis`` tuple of :func:`fncf_exu.solvers.kernels.integrate`."""
+        i64 = np.int64
+        if self.body is None:
+            e = np.zeros(0, dtype=i64)
+            return (e, e, e, e, np.zeros(0), np.zeros(0), np.zeros((len(self.mbs.full.functions), 0)),
+                    np.zeros((0, 0)))
+        lay, body = self.lay, self.body
+        return (np.ascontiguousarray(self.active_modes, dtype=i64), lay.delta.astype(i64), lay.rho.astype(i64),
+                np.concatenate([lay.t, lay.rho]).astype(i64), body.omega, dwell,
+                np.ascontiguousarray(self.modal_patterns), body.mass_gamma_frame)
+
+    def bound_data(self, limits):
+        """The ``bound`` tuple of :func:`fncf_exu.solvers.kernels.integrate`: every FNCF body's δ positions
+        with max|φ_k| / its deflection limit."""
+        pos, w, owner = [], [], []
+        qmap = self.arrays.qmap
+        for n, (i, o) in enumerate((i, o) for i, o in enumerate(self.mbs.objects) if getattr(o, "kind", None) == "fncf"):
+            full_lay = o.body.layout(None)
+            p = qmap[self.mbs.coordinate_index(i)[full_lay.delta]]
+            keep = p >= 0
+            pos.append(p[keep])
+            w.append(o.body.phi_max[keep] / limits[i])
+            owner.append(np.full(int(keep.sum()), n))
+        if not pos:
+            return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64)
+        return (np.concatenate(pos).astype(np.int64), np.concatenate(w),
+                np.concatenate(owner).astype(np.int64))
 
 
-def _planar_rotation_rate(spec, theta):
-    """dρ/dθ for the vec(A) forms."""
-    c, s = np.cos(theta), np.sin(theta)
-    dA = np.zeros((spec.d, spec.d))
-    dA[:2, :2] = [[-s, -c], [c, -s]]
-    return dA.flatten(order="F")
+def _shifted(lay, start):
+    """The basis body's layout with its indices placed in the system's reduced vector."""
+    out = SimpleNamespace(**{k: v for k, v in vars(lay).items()})
+    for name in ("t", "rho", "delta", "gamma"):
+        setattr(out, name, getattr(lay, name) + start)
+    out.body_layout = lay
+    return out
 
 
 # ---- results and the solve ----------------------------------------------------------------------
 class Result:
     """Per-step records of a run; arrays are cut to the steps actually completed.
 
-    The loop stores only t, δ, δ̇, the active set and the constraint residual; sensors and energies
-    are derived from them in :meth:`arrays`, vectorised.
+    The loop stores t, the basis body's δ, δ̇ and active set, the constraint residual, and only the
+    coordinates and multipliers that the sensors need; sensor values are derived in :meth:`arrays`.
     """
 
-    def __init__(self, n_steps, body, sensor_nodes):
-        m = body.m
-        self.body, self.sensor_nodes = body, list(sensor_nodes)
+    def __init__(self, n_steps, mbs):
+        self.mbs = mbs
+        body = mbs.body
+        m = 0 if body is None else body.m
+        self.body = body
         self.t = np.full(n_steps, np.nan)
         self.delta = np.zeros((n_steps, m))
         self.delta_dot = np.zeros((n_steps, m))
         self.active_modes = np.zeros((n_steps, m), dtype=bool)
         self.selection_energy = None              # per-mode energy the basis selected on, if any
         self.constraint_residual = np.full(n_steps, np.nan)
+        q_idx, lam_idx = [np.zeros(0, dtype=int)], [np.zeros(0, dtype=int)]
+        for sensor in mbs.sensors:
+            qi, li = sensor.needs(mbs)
+            q_idx.append(np.asarray(qi, dtype=int))
+            lam_idx.append(np.asarray(li, dtype=int))
+        self.q_index = np.unique(np.concatenate(q_idx)).astype(np.int64)
+        self.lam_index = np.unique(np.concatenate(lam_idx)).astype(np.int64)
+        self.rec_q = np.zeros((n_steps, self.q_index.size))
+        self.rec_v = np.zeros((n_steps, self.q_index.size))
+        self.rec_lam = np.zeros((n_steps, self.lam_index.size))
         self.completed = 0
         self.info = {}
 
@@ -482,18 +575,39 @@ class Result:
         """Σ_k ½ δ̇_k² + ½ ω_k² δ_k² at recorded step i."""
         return float(np.sum(0.5 * self.delta_dot[i] ** 2 + 0.5 * (self.body.omega * self.delta[i]) ** 2))
 
+    def records(self):
+        """The recorded state in full numbering (zeros where nothing was recorded)."""
+        k, full = self.completed, self.mbs.full
+        q, v, lam = np.zeros((k, full.nq)), np.zeros((k, full.nq)), np.zeros((k, full.nc))
+        q[:, self.q_index], v[:, self.q_index] = self.rec_q[:k], self.rec_v[:k]
+        lam[:, self.lam_index] = self.rec_lam[:k]
+        return SimpleNamespace(t=self.t[:k], q=q, v=v, lam=lam, delta=self.delta[:k], delta_dot=self.delta_dot[:k])
+
+    def sensor_values(self):
+        """{sensor: (k, components)} for every sensor of the system."""
+        rec = self.records()
+        return {s: np.asarray(s.evaluate(self.mbs, rec)) for s in self.mbs.sensors}
+
     def arrays(self):
         k = self.completed
         delta, delta_dot = self.delta[:k], self.delta_dot[:k]
-        Phi, omega = self.body.model.Phi, self.body.omega
-        sensors = np.stack([delta @ Phi[2 * p:2 * p + 2].T for p in self.sensor_nodes], axis=1) \
-            if self.sensor_nodes else np.zeros((k, 0, 2))
+        values = self.sensor_values()
+        deflections = [values[s] for s in self.mbs.sensors if isinstance(s, SensorNodeDeflection)]
+        sensors = np.stack(deflections, axis=1) if deflections else np.zeros((k, 0, 2))
+        omega = self.body.omega if self.body is not None else np.zeros(0)
         modal = 0.5 * delta_dot ** 2 + 0.5 * (omega * delta) ** 2
         energy = modal if self.selection_energy is None else self.selection_energy[:k]
         active = self.active_modes[:k]
-        return {"t": self.t[:k], "sensor_values": sensors, "active_modes": active,
-                "n_active": active.sum(axis=1), "mode_energy": energy, "flexible_energy": modal.sum(axis=1),
-                "constraint_residual": self.constraint_residual[:k]}
+        out = {"t": self.t[:k], "sensor_values": sensors, "active_modes": active,
+               "n_active": active.sum(axis=1), "mode_energy": energy, "flexible_energy": modal.sum(axis=1),
+               "constraint_residual": self.constraint_residual[:k]}
+        for i, s in enumerate(self.mbs.sensors):
+            out[f"sensor_{getattr(s, 'name', None) or i}"] = values[s]
+        return out
+
+    def store_sensors(self):
+        for s, value in self.sensor_values().items():
+            self.mbs.sensor_data[s] = np.column_stack([self.t[:self.completed], value])
 
 
 def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume=None):
@@ -506,27 +620,27 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     settings = simulationSettings or SimulationSettings()
     ti = settings.timeIntegration
     ti.validate()
-    if mbs.body is None:
-        mbs.Assemble()
+    mbs._require_assembled()
     body = mbs.body
-    m = body.m
+    m = 0 if body is None else body.m
     basis = basis or FixedBasis(m)
     solver = GeneralizedAlpha(ti.generalizedAlpha, ti.newton, settings.factorizationCacheSize, settings.engine)
     n_steps, h, t0 = ti.numberOfSteps, ti.stepSize, ti.startTime
-    result = Result(n_steps, body, [sensor.node for sensor in mbs.sensors])
-    obj = mbs.objects[0]
+    result = Result(n_steps, mbs)
     checkpoints = Checkpoints(settings, mbs, n_steps, h)
     limit = settings.maximumDeflection
-    solver.deflection_limit = 0.5 * body.radius if limit is None else float(limit)
-    if not (np.isfinite(solver.deflection_limit) and solver.deflection_limit > 0):
+    if limit is not None and not (np.isfinite(limit) and limit > 0):
         raise SettingsError(f"maximumDeflection must be finite and > 0 m, got {limit!r}")
+    solver.deflection_limits = {i: (0.5 * o.body.radius if limit is None else float(limit))
+                                for i, o in enumerate(mbs.objects) if getattr(o, "kind", None) == "fncf"}
+    solver.deflection_limit = solver.deflection_limits.get(mbs.basis_body, np.inf)
     if hasattr(basis, "step_size"):
         basis.step_size = h
 
     if resume is None:
         start = 0
         problem = mbs.problem(basis.initial_active())
-        q0, v0 = problem.initial_coordinates(t0, obj.initialModalCoordinates, obj.initialModalVelocities)
+        q0, v0 = problem.initial_coordinates(t0)
         state = solver.initial_state(problem, t0, q0, v0)
     else:
         start, problem, state = checkpoints.restore(resume, result, basis, t0)
@@ -536,7 +650,8 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     compiled = solver.engine == "numba" and getattr(basis, "measure", None) in (None, "modal")
     if compiled:
         times = t0 + h * np.arange(1, n_steps + 1)
-        tables = _tabulate(mbs, times)         # loads and drive once, outside the timed loop
+        values, n_valid, error = mbs.tabulate(times)    # loads and drives once, outside the timed loop
+        tables = SimpleNamespace(values=np.ascontiguousarray(values), n_valid=n_valid, error=error)
     wall_start = time.perf_counter()
     try:
         if compiled:
@@ -547,10 +662,12 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
                           start, checkpoints)
     except (SolverDivergenceError, LoadError) as err:
         result.info = _info(solver, basis, time.perf_counter() - wall_start)
+        result.store_sensors()
         err.partial_result = result
         raise
     result.info = _info(solver, basis, time.perf_counter() - wall_start)
     result.info["resumed_from_step"] = start
+    result.store_sensors()
     return result
 
 
@@ -576,14 +693,15 @@ class Checkpoints:
         import json
         import os
         k = completed
-        meta = {"n_steps": self.n_steps, "h": self.h, "modes": int(self.mbs.body.m), "form": self.mbs.form,
+        meta = {"n_steps": self.n_steps, "h": self.h, "modes": int(result.delta.shape[1]), "form": str(self.mbs.form),
                 "completed": k, "basis": basis.state() if hasattr(basis, "state") else {}}
         tmp = str(self.path) + ".tmp.npz"
         np.savez(tmp, q=state.q, v=state.v, a=state.a, acc=state.acc, lam=state.lam, active=problem.active_modes,
-                 t=result.t[:k], delta=result.delta[:k], delta_dot=result.delta_dot[:k],
+                 t=result.t[:k], delta=result.delta[:k], delta_dot=result.delta_dot[:k], rec_q=result.rec_q[:k],
+                 rec_v=result.rec_v[:k], rec_lam=result.rec_lam[:k],
                  active_modes=result.active_modes[:k], constraint_residual=result.constraint_residual[:k],
                  selection_energy=(result.selection_energy[:k] if result.selection_energy is not None
-                                   else np.zeros((0, self.mbs.body.m))), meta=json.dumps(meta))
+                                   else np.zeros((0, result.delta.shape[1]))), meta=json.dumps(meta))
         os.replace(tmp, self.path)
         self.last = k
 
@@ -591,14 +709,14 @@ class Checkpoints:
         import json
         data = np.load(path)
         meta = json.loads(str(data["meta"]))
-        mine = {"n_steps": self.n_steps, "modes": int(self.mbs.body.m), "form": self.mbs.form}
+        mine = {"n_steps": self.n_steps, "modes": int(result.delta.shape[1]), "form": str(self.mbs.form)}
         for key, value in mine.items():
             if meta[key] != value:
                 raise SettingsError(f"checkpoint {str(path)!r} has {key}={meta[key]!r}, this run has {value!r}")
         if not np.isclose(meta["h"], self.h, rtol=1e-12):
             raise SettingsError(f"checkpoint {str(path)!r} has step {meta['h']!r}, this run has {self.h!r}")
         k = int(meta["completed"])
-        for name in ("t", "delta", "delta_dot", "active_modes", "constraint_residual"):
+        for name in ("t", "delta", "delta_dot", "active_modes", "constraint_residual", "rec_q", "rec_v", "rec_lam"):
             getattr(result, name)[:k] = data[name]
         if data["selection_energy"].shape[0]:
             result.selection_energy = np.zeros_like(result.delta)
@@ -618,11 +736,11 @@ def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, pr
     report_every = max(1, n_steps // 20)
     for step in range(start + 1, n_steps + 1):
         state = solver.step(problem, state, h, step, t1=t0 + step * h)
-        bound = float(np.abs(state.q[problem.lay.delta]) @ mbs.body.phi_max[problem.active_modes])
-        if bound > solver.deflection_limit:
-            raise solver._diverged(f"the deflection bound {bound:.3e} m exceeds maximumDeflection="
-                                   f"{solver.deflection_limit:.3g} m: far outside the small-deformation range of a "
-                                   f"linear modal body (running away?)", step, state.t, [], problem)
+        bound = _deflection_bound(mbs, solver, problem, state.q)
+        if bound > 1.0:
+            raise solver._diverged(f"the deflection bound Σ|δ_k| max|φ_k| exceeds maximumDeflection by a factor "
+                                   f"{bound:.3g}: far outside the small-deformation range of a linear modal body "
+                                   f"(running away?)", step, state.t, [], problem)
         _record(result, step - 1, problem, state)
         new_active = basis.select(state, problem, result, step - 1)
         if new_active is not problem.active_modes:
@@ -633,21 +751,11 @@ def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, pr
             progress(step, n_steps, state.t, time.perf_counter() - wall_start)
 
 
-def _tabulate(mbs, times):
-    """Load magnitudes (N, n_loads) and drive angles (N,) on the step grid; the first non-finite load
-    ends the run there (the steps before it are still computed and kept)."""
-    tables = [item.table(times) for item in mbs.loads]
-    loads = np.concatenate(tables, axis=1) if tables else np.zeros((times.size, 0))
-    owners = [(item, j) for item, table in zip(mbs.loads, tables) for j in range(table.shape[1])]
-    bad = np.flatnonzero(~np.all(np.isfinite(loads), axis=1))
-    error = None
-    if bad.size:
-        i = int(bad[0])
-        j = int(np.flatnonzero(~np.isfinite(loads[i]))[0])
-        item, local = owners[j]
-        error = LoadError(f"{item.describe(local)} is not finite at t={float(times[i])!r}: {float(loads[i, j])!r}")
-    theta = np.array([mbs.drive.angle(t) for t in times]) if mbs.drive else np.zeros(times.size)
-    return SimpleNamespace(loads=loads, theta=theta, n_valid=int(bad[0]) if bad.size else times.size, error=error)
+def _deflection_bound(mbs, solver, problem, q):
+    pos, w, owner = problem.bound_data(solver.deflection_limits)
+    if not pos.size:
+        return 0.0
+    return float(np.max(np.bincount(owner, np.abs(q[pos]) * w)))
 
 
 _RULES = {None: 0, "predictive": 1, "seed": 2}
@@ -666,30 +774,27 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
     rule = _RULES[getattr(basis, "reactivation", None)]
     previous_total = result.modal_energy_total(start - 1) if start > 0 else np.inf
     selection = np.array([rule, getattr(basis, "threshold_abs", 0.0), getattr(basis, "threshold_rel", 0.0),
-                          previous_total, getattr(basis, "hysteresis", 1.0), solver.newton.constraintTolerance,
-                          solver.deflection_limit])
-    dwell = getattr(basis, "dwell_until", np.zeros(mbs.body.m))
+                          previous_total, getattr(basis, "hysteresis", 1.0), solver.newton.constraintTolerance])
+    dwell = np.asarray(getattr(basis, "dwell_until", np.zeros(result.delta.shape[1])), dtype=float)
     chunk = max(1, n_steps // 20)
     if checkpoints.every_steps:
         chunk = min(chunk, checkpoints.every_steps)
-    body = mbs.body
     i, fresh_needed = start, False
     n_run = tables.n_valid
     while i < n_run:
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
-        kd = problem.kernel_data()
+        P = problem.kernel_data()
         nt = solver.newton
-        ints = np.array([kd.d, kd.r, kd.L, kd.ma, kd.n_pin, kd.has_drive, kd.n_rigid, nt.maxIterations, fresh],
-                        dtype=np.int64)
-        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h), 0.0,
-                           frame0, nt.relativeTolerance, nt.absoluteTolerance, nt.modifiedNewtonContractivity,
-                           solver.alpha_m, solver.alpha_f, solver.gamma])
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
+        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
+                           solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
+                           nt.modifiedNewtonContractivity, solver.alpha_m, solver.alpha_f])
+        rec = _record_data(result, problem)
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
-            q, v, a, acc, lam, kd.mass, kd.kdiag, problem.load_patterns, tables.loads, tables.theta, times, Jinv,
-            kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, body.phi_max, dwell,
-            problem.modal_patterns, body.mass_gamma_frame, result.delta, result.delta_dot, result.active_modes,
-            result.constraint_residual, result.selection_energy, i, stop)
+            q, v, a, acc, lam, P, tables.values, times, Jinv, problem.group, problem._px, problem._py, ints, floats,
+            selection, problem.basis_data(dwell), problem.bound_data(solver.deflection_limits), rec, i, stop)
+        _store_records(result, problem, rec, i, i_ret + (1 if status == kernels.SELECT else 0))
         solver.stats.newton_iterations += iterations
         fresh_needed = False
         if status in (kernels.DONE, kernels.SELECT):
@@ -714,7 +819,7 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
             fresh_needed = True
             continue
         if status == kernels.TOO_LARGE:
-            what = (f"the deflection bound {norms[2]:.3e} m exceeds maximumDeflection={solver.deflection_limit:.3g} m: "
+            what = (f"the deflection bound Σ|δ_k| max|φ_k| exceeds maximumDeflection by a factor {norms[2]:.3g}: "
                     f"far outside the small-deformation range of a linear modal body (running away?)")
         elif status == kernels.CONSTRAINTS_VIOLATED:
             what = (f"converged increments but constraint residual {norms[1]:.3e} > newton.constraintTolerance="
@@ -728,6 +833,23 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         raise tables.error
 
 
+def _record_data(result, problem):
+    """The ``rec`` tuple of the kernel: records in place, recorded coordinates mapped to this active set."""
+    A = problem.arrays
+    rq_pos = np.ascontiguousarray(A.qmap[result.q_index]).astype(np.int64)
+    rl_pos = np.ascontiguousarray(A.cmap[result.lam_index]).astype(np.int64)
+    return (result.delta, result.delta_dot, result.active_modes, result.constraint_residual, result.selection_energy,
+            rq_pos, result.rec_q, result.rec_v, rl_pos, result.rec_lam)
+
+
+def _store_records(result, problem, rec, i0, i1):
+    """Recorded coordinates of dropped modes are zero (they left the system)."""
+    if result.q_index.size:
+        dropped = rec[5] < 0
+        result.rec_q[i0:i1, dropped] = 0.0
+        result.rec_v[i0:i1, dropped] = 0.0
+
+
 def _info(solver, basis, wall):
     s = solver.stats
     return {"wall_time_s": wall, "steps": s.steps, "newton_iterations": s.newton_iterations,
@@ -739,45 +861,50 @@ def _info(solver, basis, wall):
 def _record(result, i, problem, state):
     lay = problem.lay
     result.t[i] = state.t
-    result.delta[i, lay.active_modes] = state.q[lay.delta]
-    result.delta_dot[i, lay.active_modes] = state.v[lay.delta]
-    result.active_modes[i, lay.active_modes] = True
+    if lay is not None:
+        result.delta[i, lay.active_modes] = state.q[lay.delta]
+        result.delta_dot[i, lay.active_modes] = state.v[lay.delta]
+        result.active_modes[i, lay.active_modes] = True
     result.constraint_residual[i] = state.constraint_residual
+    pos = problem.arrays.qmap[result.q_index]
+    ok = pos >= 0
+    result.rec_q[i, ok], result.rec_v[i, ok] = state.q[pos[ok]], state.v[pos[ok]]
+    lpos = problem.arrays.cmap[result.lam_index]
+    ok = lpos >= 0
+    result.rec_lam[i, ok] = state.lam[lpos[ok]]
     result.completed = i + 1
 
 
 def _change_active_set(mbs, problem, state, new_active, basis):
     """Carry the state to a new active set: dropped modes become exactly zero in every array (they
     leave the system), new ones start at the basis' restart values with γ = δ ρ consistent."""
-    body = mbs.body
-    old, new_problem = problem.lay, mbs.problem(new_active)
-    new = new_problem.lay
-    full = []
+    full = mbs.full
+    new_problem = mbs.problem(new_active)
+    old_q, new_q = problem.arrays.keep_q, new_problem.arrays.keep_q
+    vectors = []
     for x in (state.q, state.v, state.a, state.acc):
-        y = np.zeros(body.nq_full)
-        y[old.full_index] = x
-        full.append(y)
-    q, v, a, acc = full
-    started = np.setdiff1d(new.active_modes, old.active_modes, assume_unique=True)
+        y = np.zeros(full.nq)
+        y[old_q] = x
+        vectors.append(y)
+    q, v, a, acc = vectors
+    body = mbs.body
+    started = np.setdiff1d(new_problem.active_modes, problem.active_modes, assume_unique=True)
     if started.size:
         delta, delta_dot = basis.restart_values(started)
-        rho, rho_d, rho_dd = q[new.rho], v[new.rho], a[new.rho]
-        d0 = body.d + body.r
+        full_lay = body.layout(None)
+        start = mbs.coordinate_index(mbs.basis_body)[0]
+        rho_i = start + full_lay.rho
+        rho, rho_d, rho_dd = q[rho_i], v[rho_i], a[rho_i]
+        d0 = start + body.d + body.r
         g0 = d0 + body.m + body.r * started[:, None] + np.arange(body.r)
         q[d0 + started], v[d0 + started] = delta, delta_dot
         q[g0] = np.outer(delta, rho)
         v[g0] = np.outer(delta_dot, rho) + np.outer(delta, rho_d)
         a[g0] = 2 * np.outer(delta_dot, rho_d) + np.outer(delta, rho_dd)     # δ̈ = 0
         acc[g0] = a[g0]
-    # multipliers: [orthonormality, bilinear per mode, pin, drive]
-    lam_full = np.zeros(old.n_orth + body.m * body.r + problem.n_pin + problem.n_drive)
-    bil = lambda lay: old.n_orth + (body.r * lay.active_modes[:, None] + np.arange(body.r)).ravel()
-    tail = lambda lay: old.n_orth + body.m * body.r + np.arange(problem.n_pin + problem.n_drive)
-    index_old = np.concatenate([np.arange(old.n_orth), bil(old), tail(old)])
-    index_new = np.concatenate([np.arange(new.n_orth), bil(new), tail(new)])
-    lam_full[index_old] = state.lam
-    idx = new.full_index
-    return new_problem, State(state.t, q[idx], v[idx], a[idx], acc[idx], lam_full[index_new],
+    lam = np.zeros(full.nc)
+    lam[problem.arrays.keep_c] = state.lam
+    return new_problem, State(state.t, q[new_q], v[new_q], a[new_q], acc[new_q], lam[new_problem.arrays.keep_c],
                               state.constraint_residual)
 
 
