@@ -49,6 +49,24 @@ def _embed_3d(model):
     return pos, M3, K3, Phi3
 
 
+def ffrf_interface(model):
+    """``ObjectFFRFreducedOrderInterface`` of ``model`` embedded at z = 0 (SPEC §7).
+
+    Rxyz rigid-body node: with the x/y rotations held at 0, coordinate 5 is exactly the angle
+    about z (Euler parameters, the default, cannot be prescribed by a linear coordinate constraint).
+    """
+    from exudyn.FEM import FEMinterface, ObjectFFRFreducedOrderInterface
+    pos, M3, K3, Phi3 = _embed_3d(model)
+    fem = FEMinterface()
+    fem.nodes = {'Position': pos}
+    fem.massMatrix = M3
+    fem.stiffnessMatrix = K3
+    fem.modeBasis = {'matrix': Phi3, 'type': 'NormalModes'}
+    fem.eigenValues = model.omega ** 2
+    fem.surface = [{'Name': 'body', 'Trigs': np.asarray(model.triangles, dtype=int)}]  # drawing only
+    return ObjectFFRFreducedOrderInterface(fem, rigidBodyNodeType='NodeType.RotationRxyz')
+
+
 def _check_inputs(model, loads, probe_node, dt, t_end, spectral_radius, newton_relative_tolerance):
     if not (np.isfinite(dt) and dt > 0):
         raise SettingsError(f"dt must be finite and > 0, got {dt!r}")
@@ -126,21 +144,9 @@ def run_exudyn_ffrf(model, drive, loads, probe_node, dt, t_end, spectral_radius=
 
     import exudyn as exu                      # lazy: other solvers must not need exudyn
     import exudyn.itemInterface as eii
-    from exudyn.FEM import FEMinterface, ObjectFFRFreducedOrderInterface
 
     m = model.n_modes
-    pos, M3, K3, Phi3 = _embed_3d(model)
-    fem = FEMinterface()
-    fem.nodes = {'Position': pos}
-    fem.massMatrix = M3
-    fem.stiffnessMatrix = K3
-    fem.modeBasis = {'matrix': Phi3, 'type': 'NormalModes'}
-    fem.eigenValues = model.omega ** 2
-    fem.surface = [{'Name': 'body', 'Trigs': np.asarray(model.triangles, dtype=int)}]  # drawing only
-
-    # Rxyz: with the x/y rotations held at 0, coordinate 5 is exactly the angle about z
-    # (Euler parameters, the default, cannot be prescribed by a linear coordinate constraint).
-    cms = ObjectFFRFreducedOrderInterface(fem, rigidBodyNodeType='NodeType.RotationRxyz')
+    cms = ffrf_interface(model)
 
     theta0 = float(drive.angle(0.0))
     c0, s0 = np.cos(theta0), np.sin(theta0)

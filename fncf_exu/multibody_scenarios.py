@@ -1,0 +1,144 @@
+"""Geometry, material, meshes, drive and node sets of the multibody scenarios (SPEC §11).
+
+One definition for every solver: the FNCF scenario and its Exudyn FFRF twin
+(:mod:`fncf_exu.bridges.exudyn_multibody`) take their meshes and node sets from here, so they
+join, load and probe exactly the same nodes.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from fncf_exu.errors import SettingsError
+from fncf_exu.fem.modal import Material, free_free_modes
+from fncf_exu.fem.shapes import edge_nodes, nearest_node, rectangle_mesh
+
+POLYAMIDE = Material(E=2.5e9, nu=0.39, rho=1140.0, thickness=0.020)
+STEEL_ROD = Material(E=2.06e11, nu=0.3, rho=7800.0, thickness=0.008)
+
+
+@dataclass(frozen=True)
+class FlexibleBeam:
+    """A rectangular beam [0, length] × [−height/2, height/2] in its body frame.
+
+    The body-frame origin is the centre of the left end (x = 0): the hinge of the pendulum, the
+    crank pin of the connecting rod. ``nx``, ``ny`` even, so the centre-line nodes at the ends and at
+    mid-span exist.
+    """
+    length: float
+    height: float
+    nx: int
+    ny: int
+    material: Material
+    n_modes: int
+
+    def __post_init__(self):
+        if self.nx % 2 or self.ny % 2:
+            raise SettingsError(f"nx and ny must be even (centre-line nodes), got nx={self.nx!r}, "
+                                f"ny={self.ny!r}")
+
+    def mesh(self):
+        return rectangle_mesh(self.length, self.height, self.nx, self.ny,
+                              origin=(0.0, -0.5 * self.height), pattern="alternate")
+
+    def model(self, cache_dir=None, use_cache=True):
+        """Free-free ``ModalModel`` (plane stress, ``n_modes`` modes)."""
+        return free_free_modes(self.mesh(), self.material, self.n_modes, cache_dir=cache_dir,
+                               use_cache=use_cache)
+
+    # node sets: functions of the mesh (a ModalModel or TriMesh), so any solver gets the same ones
+    def left_end_nodes(self, mesh):
+        """Edge node set at x = 0, ordered by y; uniform weights put its mean at (0, 0)."""
+        return edge_nodes(mesh, x=0.0)
+
+    def right_end_nodes(self, mesh):
+        """Edge node set at x = length, ordered by y; mean at (length, 0)."""
+        return edge_nodes(mesh, x=self.length)
+
+    def centre_node(self, mesh, x):
+        """The centre-line node at body-frame x (must be a mesh node)."""
+        return nearest_node(mesh, (x, 0.0), tol=1e-9 * self.length)
+
+    def tip_node(self, mesh):
+        """Centre node of the right end, (length, 0)."""
+        return self.centre_node(mesh, self.length)
+
+    def mid_span_node(self, mesh):
+        """Centre node at mid-span, (length/2, 0)."""
+        return self.centre_node(mesh, 0.5 * self.length)
+
+
+@dataclass(frozen=True)
+class PendulumFlexible:
+    """pendulum-flexible (SPEC §11): hinged at the left end's edge node set, released from
+    horizontal (body x along global x) at rest, gravity −y."""
+    beam: FlexibleBeam = FlexibleBeam(0.5, 0.02, 100, 4, POLYAMIDE, 10)
+    gravity: float = 9.81
+    t_end: float = 1.0
+
+    def hinge_nodes(self, mesh):
+        return self.beam.left_end_nodes(mesh)
+
+    def tip_node(self, mesh):
+        return self.beam.tip_node(mesh)
+
+
+@dataclass(frozen=True)
+class SmoothRampDrive:
+    """Crank angle: rest, then ω rises from 0 to ``omega`` over ``t_ramp`` along the quintic
+    smoothstep s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ (ω, ω̇ and ω̈ continuous: a C² ramp), then constant."""
+    omega: float = 150.0
+    t_ramp: float = 0.1
+
+    def __post_init__(self):
+        if not (np.isfinite(self.omega) and np.isfinite(self.t_ramp) and self.t_ramp > 0):
+            raise SettingsError(f"drive needs finite omega and t_ramp > 0, got omega={self.omega!r}, "
+                                f"t_ramp={self.t_ramp!r}")
+
+    def angle(self, t):
+        if t <= 0:
+            return 0.0
+        if t < self.t_ramp:
+            tau = t / self.t_ramp
+            return self.omega * self.t_ramp * tau ** 4 * (2.5 - 3.0 * tau + tau ** 2)
+        return self.omega * (0.5 * self.t_ramp + (t - self.t_ramp))
+
+    def angular_velocity(self, t):
+        if t <= 0:
+            return 0.0
+        if t < self.t_ramp:
+            tau = t / self.t_ramp
+            return self.omega * tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
+        return self.omega
+
+    def angular_acceleration(self, t):
+        if t <= 0 or t >= self.t_ramp:
+            return 0.0
+        tau = t / self.t_ramp
+        return self.omega / self.t_ramp * 30.0 * tau ** 2 * (1.0 - tau) ** 2
+
+
+@dataclass(frozen=True)
+class SliderCrankFlexible:
+    """slider-crank-flexible (SPEC §11): crank about the origin, angle from +x; at t = 0 the crank
+    lies along +x, the rod (body frame = global frame) spans [r, r + l] on y = 0 and the slider sits
+    at x = r + l. No gravity."""
+    crank_length: float = 0.15
+    crank_mass: float = 0.5
+    slider_mass: float = 0.25
+    rod: FlexibleBeam = FlexibleBeam(0.30, 0.008, 150, 4, STEEL_ROD, 8)
+    drive: SmoothRampDrive = SmoothRampDrive()
+    t_end: float = 0.5
+
+    @property
+    def crank_inertia_pivot(self):
+        """Uniform bar about its end: m r² / 3."""
+        return self.crank_mass * self.crank_length ** 2 / 3.0
+
+    def crank_pin_nodes(self, mesh):
+        return self.rod.left_end_nodes(mesh)
+
+    def slider_nodes(self, mesh):
+        return self.rod.right_end_nodes(mesh)
+
+    def mid_span_node(self, mesh):
+        return self.rod.mid_span_node(mesh)
