@@ -192,7 +192,7 @@ def _ffrf_pendulum(model, t_end, dt=1e-4, spectral_radius=1.0):
 
 
 def _check_energy(result, tol):
-    released = np.max(result["potential_energy"][0] * 0 - result["potential_energy"])
+    released = np.max(result["initial_energy"] - result["potential_energy"])   # at rest at t = 0
     drift = np.max(np.abs(result["total_energy"] - result["initial_energy"]))
     assert released > 0 and drift < tol * released, (drift / released)
     assert np.max(result["out_of_plane"]) < 1e-12
@@ -230,13 +230,39 @@ def _quasi_static_tip(model, g):
     return modal, w[-1]
 
 
-def test_ffrf_pendulum_tip_deflection_is_quasi_static_sized(pendulum_model):
+@pytest.fixture(scope="module")
+def pendulum_run(pendulum_model):
+    return _ffrf_pendulum(pendulum_model, 0.4)
+
+
+def test_ffrf_pendulum_hinge_reaction_is_the_rigid_bars(pendulum_model, pendulum_run):
+    """Rigid bar released from horizontal: θ̈ = −(3g/2L) cos θ, θ̇² = −(3g/L) sin θ, force on the
+    bar R = m a_com − m g. Exudyn's joint force is the force on marker 0 (ground), −R; the beam's
+    ringing averages out over a first-mode period (measured fit 0.9995, smoothed misfit 3 %)."""
+    r = pendulum_run
+    th, g, L = r["rotation_angle"], PENDULUM.gravity, PENDULUM.beam.length
+    mass = PENDULUM.beam.material.rho * L * PENDULUM.beam.height * PENDULUM.beam.material.thickness
+    e = np.column_stack([np.cos(th), np.sin(th)])
+    e_perp = np.column_stack([-np.sin(th), np.cos(th)])
+    a_com = 0.5 * L * (-(1.5 * g / L) * np.cos(th)[:, None] * e_perp + (3 * g / L) * np.sin(th)[:, None] * e)
+    R = mass * a_com - mass * np.array([0.0, -g])
+    F = -r["hinge_reaction"]
+    dt = r["t"][1] - r["t"][0]
+    window = int(round(1.0 / (_bending_frequencies(pendulum_model, 1)[0] * dt)))
+    kernel = np.ones(window) / window
+    for k in range(2):
+        assert F[:, k] @ R[:, k] / (R[:, k] @ R[:, k]) == pytest.approx(1.0, abs=0.01)
+        Fs, Rs = np.convolve(F[:, k], kernel, "valid"), np.convolve(R[:, k], kernel, "valid")
+        assert np.sqrt(np.mean((Fs - Rs) ** 2) / np.mean(Rs ** 2)) < 0.06
+
+
+def test_ffrf_pendulum_tip_deflection_is_quasi_static_sized(pendulum_model, pendulum_run):
     """The tip deflection is quasi-static deflection ∝ cos θ plus ringing of the free modes.
     Its least-squares fit k cos θ must match the modal static response of the same FE model to
     2 %, and the Euler–Bernoulli beam scaled by the mesh's measured stiffness excess,
     (f₁,EB / f₁,FE)², to 5 % (P1 triangles at 4 cells across are stiff: k/EB ≈ 0.88)."""
     m = pendulum_model
-    result = _ffrf_pendulum(m, 0.4)
+    result = pendulum_run
     c = np.cos(result["rotation_angle"])
     tip = result["tip_deflection"][:, 1]
     k = float(tip @ c / (c @ c))

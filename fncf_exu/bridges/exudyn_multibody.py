@@ -178,8 +178,9 @@ def run_pendulum_flexible_ffrf(model, scenario=PendulumFlexible(), dt=1e-4, t_en
                                                d['modal'], d['modal_t'], g)
     zero = np.zeros((1, 6)), np.zeros((1, model.n_modes))
     initial = sum(e[0] for e in ffrf_energies(model, (0.0, 0.0), zero[0], zero[0], zero[1], zero[1], g))
-    mass = float(model.mass.diagonal().sum() * 0 + np.asarray(model.mass @ np.tile([1.0, 0.0], model.n_nodes)).sum())
-    x_com = float(np.asarray(model.mass @ np.tile([1.0, 0.0], model.n_nodes))[0::2] @ model.nodes[:, 0]) / mass
+    m_nodal = np.asarray(model.mass @ np.tile([1.0, 0.0], model.n_nodes))[0::2]
+    mass = float(m_nodal.sum())
+    x_com = float(m_nodal @ model.nodes[:, 0]) / mass
     newton, jacobians = _newton_counts(mbs)
     return {
         't': t,
