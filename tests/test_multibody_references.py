@@ -9,7 +9,7 @@ import pytest
 from fncf_exu.bridges.exudyn_multibody import (run_pendulum_flexible_ffrf,
                                                run_slider_crank_flexible_ffrf)
 from fncf_exu.errors import MeshError, SettingsError
-from fncf_exu.fem.modal import Material, free_free_modes
+from fncf_exu.fem.modal import free_free_modes
 from fncf_exu.fem.shapes import edge_nodes, nearest_node, nodes_on_line, rectangle_mesh
 from fncf_exu.multibody_scenarios import PendulumFlexible, SliderCrankFlexible, SmoothRampDrive
 
