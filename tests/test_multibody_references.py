@@ -175,7 +175,6 @@ def test_smooth_ramp_drive_is_c2():
     d = SmoothRampDrive(omega=150.0, t_ramp=0.1)
     t = np.linspace(-0.01, 0.2, 4201)
     h = 1e-6
-    theta = np.array([d.angle(s) for s in t])
     w = np.array([d.angular_velocity(s) for s in t])
     a = np.array([d.angular_acceleration(s) for s in t])
     w_fd = (np.array([d.angle(s + h) for s in t]) - np.array([d.angle(s - h) for s in t])) / (2 * h)
