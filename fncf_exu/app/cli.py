@@ -2,67 +2,113 @@
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 
-from fncf_exu.errors import FncfError
+from fncf_exu.errors import FncfError, SettingsError
+
+MATERIAL_HELP = ("material of the body: a preset (polyamide, steel, aluminium) or E,nu,rho,thickness in "
+                 "Pa, 1, kg/m^3, m")
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="fncf-exu", description=__doc__)
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = argparse.ArgumentParser(prog="fncf-exu", description=__doc__, formatter_class=fmt)
     sub = p.add_subparsers(dest="command", required=True)
 
-    run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png")
+    run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png",
+                         formatter_class=fmt, allow_abbrev=False)
     run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum"])
-    run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"])
-    run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"])
-    run.add_argument("--modes", type=int, default=50)
-    run.add_argument("--basis", default="fixed", choices=["fixed", "variable"])
-    run.add_argument("--threshold-abs", type=float, default=None, help="drop modes below this energy [J]")
+    run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"],
+                     help="this package's solver, the FNCF body inside Exudyn, or Exudyn's FFRF body")
+    run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"],
+                     help="FNCF coordinates (auto: compact on a planar scene)")
+    run.add_argument("--modes", type=int, default=50, help="number of free-free modes [1]")
+    run.add_argument("--basis", default="fixed", choices=["fixed", "variable"], help="modal basis")
+    run.add_argument("--material", default="polyamide", help=MATERIAL_HELP)
+    run.add_argument("--threshold-abs", type=float, default=None,
+                     help="variable basis: drop modes below this energy [J]")
     run.add_argument("--threshold-rel", type=float, default=None,
-                     help="drop modes below this fraction of the flexible energy (default 1e-3 if no threshold given)")
+                     help="variable basis: drop modes below this fraction of the flexible energy [1] "
+                          "(1e-3 if neither threshold is given)")
     run.add_argument("--energy", default="modal", choices=["modal", "seed"],
-                     help="per-mode energy: local modal energy, or the seed's eq. (3) summed per mode")
-    run.add_argument("--reactivation", default="predictive",
-                     help="seed (all modes for one step when the flexible energy rises) or predictive")
-    run.add_argument("--hysteresis", type=float, default=10.0, help="predictive: drop below threshold/hysteresis")
-    run.add_argument("--dwell-periods", type=float, default=1.0, help="predictive: minimum active time, in periods")
+                     help="variable basis: per-mode energy, local modal energy or the seed's eq. (3) summed per mode")
+    run.add_argument("--reactivation", default="predictive", choices=["predictive", "seed"],
+                     help="variable basis: wake modes from their predicted load energy, or all modes for one "
+                          "step when the flexible energy rises (seed)")
+    run.add_argument("--hysteresis", type=float, default=10.0,
+                     help="variable basis, predictive: drop below threshold/hysteresis [1]")
+    run.add_argument("--dwell-periods", type=float, default=1.0,
+                     help="variable basis, predictive: minimum active time [periods of the mode]")
     run.add_argument("--no-reference", action="store_true",
                      help="variable basis: skip the fixed-basis reference run (no error, no figure2.png)")
     run.add_argument("--no-rerun", action="store_true", help="do not write recording.rrd")
-    run.add_argument("--exaggeration", type=float, default=200.0, help="deformation scale in the rerun scene")
-    run.add_argument("--dem-dt", type=float, default=1e-4, help="rotor-drum: pymunk step; --dt must be a multiple")
+    run.add_argument("--exaggeration", type=float, default=None,
+                     help="deformation scale of the scene [1]; default automatic: the largest deflection draws "
+                          "at 10 %% of the rotor radius (at most ×200); a larger value is capped there, with a note")
+    run.add_argument("--dem-dt", type=float, default=1e-4, help="rotor-drum: pymunk step [s]; --dt must be a multiple")
     run.add_argument("--seed", type=int, default=0, help="rotor-drum: initial sphere arrangement")
-    run.add_argument("--scene-rate", type=float, default=60.0, help="scene frames per second of simulated time")
+    run.add_argument("--scene-rate", type=float, default=60.0,
+                     help="scene frames per second of simulated time [1/s]")
     run.add_argument("--checkpoint-every", type=float, default=0.0,
-                     help="write DIR/checkpoint.npz every this many seconds of simulated time")
+                     help="write DIR/checkpoint.npz every this many seconds of simulated time [s] (0: never)")
     run.add_argument("--resume", action="store_true",
                      help="continue the run in --out DIR from its last checkpoint, with its saved options")
-    run.add_argument("--dt", type=float, default=1e-4)
-    run.add_argument("--t-end", type=float, default=1.0)
-    run.add_argument("--spectral-radius", type=float, default=0.9)
-    run.add_argument("--out", default=None, help="output folder (default out/SCENARIO)")
+    run.add_argument("--dt", type=float, default=1e-4, help="time step [s]")
+    run.add_argument("--t-end", type=float, default=1.0, help="end time [s]")
+    run.add_argument("--spectral-radius", type=float, default=0.9,
+                     help="generalized-α spectral radius ρ∞ at infinite frequency [1]")
+    run.add_argument("--out", default=None, help="output folder (default: out/SCENARIO)")
     run.add_argument("--quiet", action="store_true", help="no progress line")
 
-    modes = sub.add_parser("modes", help="compute the free-free modes; write modes.npz and modes.png")
-    modes.add_argument("--modes", type=int, default=50)
+    p.run_parser = run
+    modes = sub.add_parser("modes", help="compute the free-free modes; write modes.npz and modes.png",
+                           formatter_class=fmt)
+    modes.add_argument("--modes", type=int, default=50, help="number of free-free modes [1]")
     modes.add_argument("--mesh", default=None, help="a meshio-readable 2D triangle mesh (default: the rotor)")
-    modes.add_argument("--out", default="out/modes")
+    modes.add_argument("--length-unit", default="m", choices=["m", "cm", "mm"],
+                       help="unit of the --mesh coordinates")
+    modes.add_argument("--material", default="polyamide", help=MATERIAL_HELP)
+    modes.add_argument("--out", default="out/modes", help="output folder")
     return p
 
 
+def _given(parser, argv):
+    """dest names of the options written on the command line (abbreviations are off for ``run``)."""
+    tokens = [a.split("=", 1)[0] for a in argv if a.startswith("--")]
+    out = set()
+    for action in parser._actions:
+        if any(s in tokens for s in action.option_strings):
+            out.add(action.dest)
+    return out
+
+
 def main(argv=None):
-    args = _parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
     try:
-        if args.command == "run":
-            return _run(args)
-        return _modes(args)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                if args.command == "run":
+                    return _run(args, _given(parser.run_parser, argv))
+                return _modes(args)
+            finally:
+                for w in caught:
+                    print(f"fncf-exu: warning: {w.message}", file=sys.stderr)
     except FncfError as err:
         print(f"fncf-exu: error: {type(err).__name__}: {err}", file=sys.stderr)
         return 2
 
 
-def _run(args):
-    from fncf_exu.app.run import RunOptions, run
+# CLI dests that are not RunOptions fields, or are named differently
+_NOT_OPTIONS = {"command", "scenario", "out", "resume"}
+_RENAMED = {"no_reference": "reference", "no_rerun": "rerun", "quiet": "progress"}
+
+
+def _run(args, given):
+    from fncf_exu.app.run import RunOptions, flag, inert_message, inert_options, run
     args.out = args.out or f"out/{args.scenario}"
     options = RunOptions(scenario=args.scenario, solver=args.solver, form=args.form, modes=args.modes,
                          basis=args.basis, dt=args.dt, t_end=args.t_end,
@@ -72,12 +118,24 @@ def _run(args):
                          reference=not args.no_reference, rerun=not args.no_rerun,
                          exaggeration=args.exaggeration, dem_dt=args.dem_dt, seed=args.seed,
                          scene_rate=args.scene_rate, checkpoint_every=args.checkpoint_every,
-                         progress=not args.quiet)
+                         progress=not args.quiet, material=args.material)
+    fields = {_RENAMED.get(d, d) for d in given} - _NOT_OPTIONS
+    if args.resume:
+        ignored = sorted(fields - {"progress"})
+        if ignored:
+            raise SettingsError(f"--resume continues with the options saved in {args.out}/options.json; "
+                                f"{', '.join(flag(n) for n in ignored)} cannot change them")
+    else:
+        inert = inert_options(options, fields)
+        if inert:
+            raise SettingsError(inert_message(inert))
     _, summary = run(options, args.out, resume=args.resume)
     keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
-            "max_constraint_residual", "probe_deflection_max", "probe_error_vs_fixed", "reference_wall_time_s",
+            "max_constraint_residual", "probe_deflection_max_m", "probe_error_vs_fixed", "reference_wall_time_s",
             "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
+    if summary.get("scene_exaggeration_note"):
+        print(f"note: {summary['scene_exaggeration_note']}")
     files = [f for f in ("result.npz", "summary.json", "deflection.png", "figure2.png", "recording.rrd",
                          "contact_force.npz", "scene.png")
              if (Path(args.out) / f).exists()]
@@ -90,10 +148,13 @@ def _modes(args):
     from fncf_exu.rotor.model import rotor_modal_model
     from fncf_exu.fem.mesh import read_mesh
     from fncf_exu.app.plots import plot_modes
-    model = rotor_modal_model(args.modes) if args.mesh is None else free_free_modes(read_mesh(args.mesh),
-                                                                                     n_modes=args.modes)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    from fncf_exu.app.run import check_output_dir, parse_material
+    material = parse_material(args.material)
+    if args.mesh is None and args.length_unit != "m":
+        raise SettingsError("--length-unit applies only to a --mesh file")
+    out = check_output_dir(args.out)
+    model = rotor_modal_model(args.modes, material=material) if args.mesh is None else \
+        free_free_modes(read_mesh(args.mesh, length_unit=args.length_unit), material, n_modes=args.modes)
     save_modes_npz(model, out / "modes.npz")
     plot_modes(model, out / "modes.png")
     freqs = ", ".join(f"{f:.1f}" for f in model.frequencies_hz[:6])

@@ -38,11 +38,12 @@ def boundary_loops(triangles):
     return loops
 
 
-def blueprint(n_modes):
+def blueprint(n_modes, exaggeration=None):
     import rerun.blueprint as rrb
+    scale = f"×{exaggeration:.3g}" if exaggeration else "exaggerated"
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(name="rotor (deformation exaggerated)", origin="scene"),
+            rrb.Spatial2DView(name=f"rotor (deformation {scale})", origin="scene"),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="probe deflection [m]", origin="probe"),
                 rrb.TimeSeriesView(name="flexible energy [J]", origin="energy/flexible"),
@@ -73,7 +74,7 @@ def write_recording(path, arrays, model, delta, angles, exaggeration=200.0, scen
     t = np.asarray(arrays["t"], dtype=float)
     m = arrays["mode_energy"].shape[1]
     rec = rr.RecordingStream(application_id, recording_id=recording_id)
-    rec.save(str(path), default_blueprint=blueprint(m))
+    rec.save(str(path), default_blueprint=blueprint(m, exaggeration))
 
     stride = max(1, int(round(1.0 / (series_rate * (t[1] - t[0]))))) if t.size > 1 else 1
 

@@ -1,16 +1,77 @@
 """Run a scenario with one solver and write ``result.npz``, ``summary.json`` and plots to a folder."""
 import json
+import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 
 from fncf_exu.solvers.basis import DEFAULT_DWELL_PERIODS, DEFAULT_HYSTERESIS, DEFAULT_THRESHOLD_REL
-from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
+from fncf_exu.errors import LoadError, MaterialError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
 SCENARIOS = ("rotor-cyclic", "rotor-drum")
+# Named materials (plane stress, SI: E [Pa], nu, rho [kg/m³], thickness [m]); polyamide is SPEC §1's rotor.
+MATERIALS = {"polyamide": (2.5e9, 0.39, 1140.0, 0.020), "steel": (210e9, 0.30, 7850.0, 0.020),
+             "aluminium": (70e9, 0.33, 2700.0, 0.020)}
+SCENE_FRACTION = 0.1        # the largest deflection draws at most this fraction of the body radius
+AUTO_EXAGGERATION = 200.0   # upper bound of the automatic scene scale
+
+
+def parse_material(spec):
+    """A :class:`~fncf_exu.fem.modal.Material` from a preset name or ``"E,nu,rho,thickness"`` (SI units)."""
+    from fncf_exu.fem.modal import Material
+    if isinstance(spec, Material):
+        return spec
+    text = str(spec).strip()
+    if text.lower() in MATERIALS:
+        return Material(*MATERIALS[text.lower()])
+    parts = text.split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        values = None
+    if values is None or len(values) != 4:
+        raise MaterialError(f"material {text!r} is neither a preset ({', '.join(MATERIALS)}) nor "
+                            f"'E,nu,rho,thickness' in Pa, -, kg/m^3, m")
+    return Material(*values)
+
+
+def _variable(o):
+    return o.basis == "variable"
+
+
+def _drum(o):
+    return o.scenario == "rotor-drum"
+
+
+def _draws_scene(o):
+    return o.rerun or o.scenario == "rotor-drum"
+
+
+# Options that act only on some runs: field -> (does it act on these options?, where it applies). An option
+# given where it does nothing is rejected, naming it. A new option joins with one line.
+APPLIES = {
+    "threshold_abs": (_variable, "--basis variable"),
+    "threshold_rel": (_variable, "--basis variable"),
+    "energy": (_variable, "--basis variable"),
+    "reactivation": (_variable, "--basis variable"),
+    "hysteresis": (_variable, "--basis variable"),
+    "dwell_periods": (_variable, "--basis variable"),
+    "reference": (_variable, "--basis variable"),
+    "dem_dt": (_drum, "rotor-drum"),
+    "seed": (_drum, "rotor-drum"),
+    "exaggeration": (_draws_scene, "runs that draw a scene (a recording, or rotor-drum's scene.png)"),
+    "scene_rate": (_draws_scene, "runs that draw a scene (a recording, or rotor-drum's scene.png)"),
+    "checkpoint_every": (lambda o: o.solver == "fncf", "--solver fncf"),
+}
+FLAGS = {"reference": "--no-reference", "rerun": "--no-rerun", "progress": "--quiet"}
+
+
+def flag(name):
+    """The command-line spelling of a RunOptions field."""
+    return FLAGS.get(name, "--" + name.replace("_", "-"))
 
 
 @dataclass
@@ -31,12 +92,13 @@ class RunOptions:
     dwell_periods: float = DEFAULT_DWELL_PERIODS
     reference: bool = True      # variable basis: also run the fixed basis, for the error and figure2
     rerun: bool = True
-    exaggeration: float = 200.0
+    exaggeration: float = None  # scene deformation scale; None: automatic (SCENE_FRACTION, at most 200)
     scene_rate: float = 60.0
     dem_dt: float = 1e-4
     seed: int = 0
     checkpoint_every: float = 0.0   # seconds of simulated time; checkpoints go to DIR/checkpoint.npz
     progress: bool = True
+    material: str = "polyamide"     # a MATERIALS name or "E,nu,rho,thickness" (SI)
 
     def validate(self):
         if self.scenario not in SCENARIOS:
@@ -52,10 +114,14 @@ class RunOptions:
                                 f"a fixed basis)")
         if self.solver == "exudyn-ffrf" and self.form not in ("auto",):
             raise SettingsError(f"--form {self.form!r} does not apply to exudyn-ffrf (it has no FNCF form)")
-        if not (np.isfinite(self.exaggeration) and self.exaggeration > 0):
+        if self.exaggeration is not None and not (np.isfinite(self.exaggeration) and self.exaggeration > 0):
             raise SettingsError(f"exaggeration must be finite and > 0, got {self.exaggeration!r}")
         if not (np.isfinite(self.scene_rate) and self.scene_rate > 0):
             raise SettingsError(f"scene_rate must be finite and > 0, got {self.scene_rate!r}")
+        inert = inert_options(self)
+        if inert:
+            raise SettingsError(inert_message(inert))
+        parse_material(self.material)
         self.make_basis()
 
     def make_basis(self):
@@ -69,11 +135,51 @@ class RunOptions:
                              hysteresis=self.hysteresis)
 
 
-def _exaggeration(requested, deflection_max, paddle_radius=0.125):
-    """The requested scale, capped so the largest deflection draws at most 10 % of the rotor radius."""
-    if not deflection_max:
-        return requested
-    return float(min(requested, 0.1 * paddle_radius / deflection_max))
+_DEFAULTS = {f.name: f.default for f in fields(RunOptions)}
+
+
+def inert_options(options, given=None):
+    """[(field, where it applies)] of the options in ``given`` (default: those not at their default value)
+    that do nothing in this run."""
+    names = [n for n in APPLIES if getattr(options, n) != _DEFAULTS[n]] if given is None else \
+        [n for n in given if n in APPLIES]
+    return [(n, APPLIES[n][1]) for n in names if not APPLIES[n][0](options)]
+
+
+def inert_message(inert):
+    return "; ".join(f"{flag(n)} does nothing here: it applies only to {where}" for n, where in inert)
+
+
+def reference_options(options):
+    """The fixed-basis reference of a variable-basis run: the same options with the basis changed to fixed
+    (options that then do nothing back at their defaults, no checkpoints, no outputs of its own)."""
+    ref = replace(options, basis="fixed", checkpoint_every=0.0, rerun=False)
+    return replace(ref, **{n: _DEFAULTS[n] for n, _ in inert_options(ref)})
+
+
+def check_output_dir(path):
+    """Create ``path`` if needed and check a file can be written in it, before any computing."""
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        probe = p / f".fncf-exu-write-check-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise SettingsError(f"cannot write to the output folder {str(p)!r}: {exc.strerror or exc}") from None
+    return p
+
+
+def _exaggeration(requested, deflection_max, radius=0.125):
+    """(scale, note): the requested scale (default automatic, at most 200), capped so the largest deflection
+    draws at most SCENE_FRACTION of the body radius; ``note`` says so when a requested scale was capped."""
+    cap = SCENE_FRACTION * radius / deflection_max if deflection_max else np.inf
+    if requested is None:
+        return float(min(AUTO_EXAGGERATION, cap)), None
+    if requested <= cap:
+        return float(requested), None
+    return float(cap), (f"--exaggeration {requested:g} reduced to {cap:.3g}: the largest deflection "
+                        f"({1e3 * deflection_max:.3g} mm) draws at {SCENE_FRACTION:.0%} of the body radius")
 
 
 def load_options(out_dir):
@@ -95,6 +201,42 @@ def versions():
     return out
 
 
+def simulation_settings(options, checkpoint_file=None):
+    """The solver settings of a run: every option that shapes the time integration goes through here, so a
+    reference run built from the same options integrates the same way."""
+    from fncf_exu.system import time_step_settings
+    settings = time_step_settings(options.dt, options.t_end)
+    settings.timeIntegration.generalizedAlpha.spectralRadius = options.spectral_radius
+    if options.checkpoint_every:
+        if checkpoint_file is None:
+            raise SettingsError("checkpoints need an output folder")
+        settings.checkpointEvery = options.checkpoint_every
+        settings.checkpointFile = str(checkpoint_file)
+    return settings
+
+
+def make_system(options, model, history=None):
+    """The mbs of a run's scenario, built from its options (and, for rotor-drum, its contact history)."""
+    from fncf_exu.rotor.cases import rotor_cyclic_system, rotor_drum_system
+    if options.scenario == "rotor-drum":
+        return rotor_drum_system(model, history, options.form)
+    return rotor_cyclic_system(model, options.form)
+
+
+# units of the summary's numbers ("1": dimensionless); names with a unit suffix say it themselves
+SUMMARY_UNITS = {
+    "dt_s": "s", "t_end_s": "s", "wall_time_s": "s", "setup_time_s": "s", "reference_wall_time_s": "s",
+    "dem_wall_time_s": "s", "coupling_wall_time_s": "s", "structure_wall_time_s": "s", "recording_time_s": "s",
+    "probe_deflection_max_m": "m", "frequencies_hz_first": "Hz", "discarded_energy_j": "J",
+    "discard_bound_j": "J", "threshold_abs_j": "J", "threshold_rel": "1 (fraction of the flexible energy)",
+    "probe_error_vs_fixed": "1 (relative RMS: |δ − δ_fixed|_rms / max|δ_fixed|)",
+    "max_constraint_residual": "max |C(q)| (pin rows in m, frame rows dimensionless)",
+    "mean_active_modes": "1", "mean_contacts": "1", "spectral_radius": "1", "hysteresis": "1",
+    "dwell_periods": "periods of each mode", "scene_exaggeration": "1 (deformation scale in the scene)",
+    "material": "E [Pa], nu [1], rho [kg/m^3], thickness [m]",
+}
+
+
 def run(options, out_dir=None, resume=False):
     """Run one case; returns (arrays, summary). Writes outputs when ``out_dir`` is given.
 
@@ -105,45 +247,30 @@ def run(options, out_dir=None, resume=False):
     from fncf_exu.rotor.mesher import PROBE_NODE
 
     if resume:
-        options = load_options(out_dir)
+        if out_dir is None:
+            raise SettingsError("resume needs the output folder of the run to continue")
+        options = replace(load_options(out_dir), progress=options.progress)
     options.validate()
     if out_dir is not None:
-        Path(out_dir).mkdir(parents=True, exist_ok=True)
-        (Path(out_dir) / "options.json").write_text(json.dumps(asdict(options), indent=2))
-    setup_start = time.perf_counter()
-    model = rotor_modal_model(options.modes)
-    setup_modes = time.perf_counter() - setup_start
-    settings_start = time.perf_counter()
-    from fncf_exu.rotor.cases import rotor_cyclic_system
-    from fncf_exu.system import SolveDynamic, print_progress, time_step_settings
-
-    settings = time_step_settings(options.dt, options.t_end)
-    settings.timeIntegration.generalizedAlpha.spectralRadius = options.spectral_radius
-    if options.checkpoint_every:
-        if out_dir is None:
-            raise SettingsError("checkpoints need an output folder")
-        settings.checkpointEvery = options.checkpoint_every
-        settings.checkpointFile = str(Path(out_dir) / "checkpoint.npz")
+        check_output_dir(out_dir)
     checkpoint = Path(out_dir) / "checkpoint.npz" if resume else None
     if resume and not checkpoint.exists():
         raise SettingsError(f"nothing to resume: {str(checkpoint)!r} does not exist")
-    progress = print_progress if options.progress else None
-    history = scene = None
-    if options.scenario == "rotor-drum" and resume:
-        from fncf_exu.coupling.dem_loads import ContactHistory
-        history, scene = ContactHistory.load(Path(out_dir) / "contact_force.npz"), []
-    elif options.scenario == "rotor-drum":
-        history, scene = _drum_history(options, progress)
-        if out_dir is not None:
-            history.save(Path(out_dir) / "contact_force.npz")
-        from fncf_exu.rotor.cases import rotor_drum_system
+    if out_dir is not None and not resume:
+        (Path(out_dir) / "options.json").write_text(json.dumps(asdict(options), indent=2))
+    material = parse_material(options.material)
+    setup_start = time.perf_counter()
+    model = rotor_modal_model(options.modes, material=material)
+    setup_modes = time.perf_counter() - setup_start
+    settings_start = time.perf_counter()
+    from fncf_exu.system import SolveDynamic, print_progress
 
-        def make_system(form):
-            return rotor_drum_system(model, history, form)
-    else:
-        def make_system(form):
-            return rotor_cyclic_system(model, form)
-    mbs = make_system(options.form)
+    settings = simulation_settings(options, Path(out_dir) / "checkpoint.npz" if out_dir is not None else None)
+    progress = print_progress if options.progress else None
+    history = scene = dem_times = None
+    if options.scenario == "rotor-drum":
+        history, scene, dem_times = _drum_inputs(options, out_dir, resume, progress)
+    mbs = make_system(options, model, history)
     form = mbs.form if options.solver != "exudyn-ffrf" else "ffrf"
     error = None
     delta = angles = None
@@ -161,9 +288,13 @@ def run(options, out_dir=None, resume=False):
         info = result.info
         delta = result.delta[:result.completed]
         angles = np.array([mbs.drive_function.angle(t) for t in arrays["t"]])
-        basis_info = {k: info.get(k) for k in ("reactivations", "deactivations", "discarded_energy", "discard_bound")}
+        basis_info = {"reactivations": info.get("reactivations"), "deactivations": info.get("deactivations"),
+                      "discarded_energy_j": info.get("discarded_energy"),
+                      "discard_bound_j": info.get("discard_bound")}
         if options.basis == "variable" and options.reference and error is None:
-            fixed = SolveDynamic(make_system(options.form), time_step_settings(options.dt, options.t_end))
+            ref_options = reference_options(options)
+            fixed = SolveDynamic(make_system(ref_options, model, history), simulation_settings(ref_options),
+                                 basis=ref_options.make_basis())
             reference = _fncf_arrays(fixed)
             basis_info["reference_wall_time_s"] = fixed.info["wall_time_s"]
             basis_info["probe_error_vs_fixed"] = relative_rms(arrays["probe_deflection"], reference["probe_deflection"])
@@ -183,34 +314,43 @@ def run(options, out_dir=None, resume=False):
                               spectral_radius=options.spectral_radius)
         setup_time = setup_modes + out["setup_time_s"]
         arrays, info = _exudyn_arrays(out, model), out
+        if out.get("modal_coordinates") is not None:     # the same Φ: the scene draws as for fncf
+            delta, angles = out["modal_coordinates"], out["rotation_angle"]
 
     summary = {
         "scenario": options.scenario, "solver": options.solver, "form": form, "basis": options.basis,
-        "modes": options.modes, "dt": options.dt, "t_end": options.t_end, "steps": int(arrays["t"].size),
+        "modes": options.modes, "dt_s": options.dt, "t_end_s": options.t_end, "steps": int(arrays["t"].size),
         "mesh_nodes": int(model.n_nodes), "mesh_triangles": int(model.triangles.shape[0]),
+        "material": {"name": options.material, "E": material.E, "nu": material.nu, "rho": material.rho,
+                     "thickness": material.thickness},
         "wall_time_s": float(info["wall_time_s"]), "setup_time_s": float(setup_time),
         "newton_iterations": int(info.get("newton_iterations") or 0),
         "factorizations": int(info.get("factorizations") or 0),
         "max_constraint_residual": _nanmax(arrays["constraint_residual"]),
         "mean_active_modes": float(np.mean(arrays["n_active"])) if arrays["t"].size else 0.0,
         "probe_node": PROBE_NODE,
-        "probe_deflection_max": float(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1)))
+        "probe_deflection_max_m": float(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1)))
         if arrays["t"].size else 0.0,
         "spectral_radius": options.spectral_radius,
         **basis_info,
-        **({"threshold_abs": options.threshold_abs, "threshold_rel": options.make_basis().threshold_rel,
+        **({"threshold_abs_j": options.threshold_abs, "threshold_rel": options.make_basis().threshold_rel,
             "energy": options.energy, "reactivation": options.reactivation, "hysteresis": options.hysteresis,
             "dwell_periods": options.dwell_periods} if options.basis == "variable" else {}),
         "frequencies_hz_first": [float(f) for f in model.frequencies_hz[:3]],
         "completed": error is None,
-        **(_drum_summary(history, info) if history is not None else {}),
+        **(_drum_summary(dem_times, history, info) if history is not None else {}),
         "versions": versions(),
     }
     if error is not None:
         summary["error"] = str(error)
-    exaggeration = _exaggeration(options.exaggeration, summary["probe_deflection_max"])
+    from fncf_exu.rotor.mesher import RotorGeometry
+    exaggeration, note = _exaggeration(options.exaggeration, summary["probe_deflection_max_m"],
+                                       RotorGeometry().paddle_radius)
     summary["scene_exaggeration"] = exaggeration
+    if note:
+        summary["scene_exaggeration_note"] = note
     if out_dir is not None:
+        summary["units"] = {k: v for k, v in SUMMARY_UNITS.items() if k in summary or k == "recording_time_s"}
         write_outputs(out_dir, arrays, summary, reference)
         if options.rerun:
             from fncf_exu.app.recording import write_recording
@@ -230,16 +370,25 @@ def run(options, out_dir=None, resume=False):
         from fncf_exu.rotor.drum import DrumSettings
         from fncf_exu.app.plots import plot_scene
         ds = DrumSettings()
-        shown = [scene[0], min(scene, key=lambda f: abs(f["t"] - min(0.8, options.t_end)))]
-        plot_scene(model, shown, delta, ds.drum_radius, ds.sphere_radius, Path(out_dir) / "scene.png",
-                   exaggeration=exaggeration)
+        shown = [f for f in scene if f["step"] < delta.shape[0]]
+        if shown:
+            shown = [shown[0], min(shown, key=lambda f: abs(f["t"] - min(0.8, options.t_end)))]
+            plot_scene(model, shown, delta, ds.drum_radius, ds.sphere_radius, Path(out_dir) / "scene.png",
+                       exaggeration=exaggeration, note=note,
+                       title=f"rotor-drum · {options.solver} ({form}, {options.modes} modes, {options.basis} basis)")
     if error is not None:
         raise error
     return arrays, summary
 
 
-def _drum_history(options, progress):
-    """Run the pymunk drum once on the structural grid (one-way coupling)."""
+def _drum_inputs(options, out_dir, resume, progress):
+    """(contact history, scene frames, DEM timings) of rotor-drum: run pymunk once on the structural grid
+    (one-way coupling) and keep it in ``out_dir``, or, on resume, read it back from there."""
+    from fncf_exu.coupling.dem_loads import ContactHistory
+    if resume:
+        history = ContactHistory.load(Path(out_dir) / "contact_force.npz")
+        frames, times = load_frames(Path(out_dir) / "dem_frames.npz")
+        return history, frames, times
     from fncf_exu.rotor.drum import DrumDEM, DrumSettings
     from fncf_exu.coupling.dem_loads import contact_history
     from fncf_exu.rotor.mesher import rotor_mesh
@@ -247,16 +396,43 @@ def _drum_history(options, progress):
     frames = []
     history = contact_history(dem, rotor_mesh(), options.dt, options.t_end, progress=progress,
                               frame_rate=options.scene_rate, frames=frames)
-    return history, frames
+    times = {"dem_wall_time_s": history.dem_wall_time_s, "coupling_wall_time_s": history.coupling_wall_time_s,
+             "dem_steps": history.dem_steps}
+    if out_dir is not None:
+        history.save(Path(out_dir) / "contact_force.npz")
+        save_frames(Path(out_dir) / "dem_frames.npz", frames, times)
+    return history, frames, times
 
 
-def _drum_summary(history, info):
+def save_frames(path, frames, times):
+    """The DEM scene snapshots (ragged contact lists stored flat, with offsets) and the DEM timings."""
+    counts = np.array([len(f["points"]) for f in frames], dtype=np.int64)
+    flat = (lambda key: np.concatenate([f[key] for f in frames]) if frames else np.zeros((0, 2)))
+    np.savez_compressed(path, t=np.array([f["t"] for f in frames]), step=np.array([f["step"] for f in frames]),
+                        angle=np.array([f["angle"] for f in frames]),
+                        spheres=np.array([f["spheres"] for f in frames]), counts=counts,
+                        points=flat("points").reshape(-1, 2), forces=flat("forces").reshape(-1, 2),
+                        times=json.dumps(times))
+
+
+def load_frames(path):
+    if not Path(path).exists():
+        raise SettingsError(f"cannot resume rotor-drum: {str(path)!r} (its DEM scene) does not exist")
+    d = np.load(path)
+    edges = np.concatenate([[0], np.cumsum(d["counts"])])
+    frames = [{"t": float(d["t"][i]), "step": int(d["step"][i]), "angle": float(d["angle"][i]),
+               "spheres": d["spheres"][i], "points": d["points"][edges[i]:edges[i + 1]],
+               "forces": d["forces"][edges[i]:edges[i + 1]]} for i in range(d["t"].size)]
+    return frames, json.loads(str(d["times"]))
+
+
+def _drum_summary(times, history, info):
     """Cost split: wall_time_s becomes the whole loop, DEM and coupling included."""
     structure = float(info["wall_time_s"])
-    return {"dem_wall_time_s": history.dem_wall_time_s, "coupling_wall_time_s": history.coupling_wall_time_s,
+    return {"dem_wall_time_s": times["dem_wall_time_s"], "coupling_wall_time_s": times["coupling_wall_time_s"],
             "structure_wall_time_s": structure, "mean_contacts": float(np.mean(history.n_contacts)),
-            "dem_steps": history.dem_steps,
-            "wall_time_s": structure + history.dem_wall_time_s + history.coupling_wall_time_s}
+            "dem_steps": times["dem_steps"],
+            "wall_time_s": structure + times["dem_wall_time_s"] + times["coupling_wall_time_s"]}
 
 
 def _nanmax(x):
@@ -282,6 +458,26 @@ def _exudyn_arrays(out, model):
             "constraint_residual": out.get("constraint_residual", np.full(n, np.nan))}
 
 
+def deflection_title(summary):
+    basis = summary["basis"] + " basis"
+    if summary["basis"] == "variable":
+        basis += f", {summary['mean_active_modes']:.1f} of {summary['modes']} modes active on average"
+    else:
+        basis += f", {summary['modes']} modes"
+    return (f"{summary['scenario']} · {summary['solver']} ({summary['form']}) · {basis} · "
+            f"dt {summary['dt_s']:g} s, ρ∞ {summary['spectral_radius']:g} · node {summary['probe_node']}")
+
+
+def figure2_title(summary):
+    return (f"{summary['scenario']}, {summary['form']} form, {summary['modes']} modes, "
+            f"threshold_rel={summary.get('threshold_rel')}, ρ∞ {summary.get('spectral_radius')}, "
+            f"error vs fixed {summary['probe_error_vs_fixed']:.2%}")
+
+
+# one load period of the cyclic paddle forces (20 Hz); rotor-drum has none, its inset shows the last 50 ms
+LOAD_PERIOD_S = {"rotor-cyclic": 1.0 / 20.0}
+
+
 def write_outputs(out_dir, arrays, summary, reference=None):
     from fncf_exu.app.plots import plot_deflection, plot_figure2
     out = Path(out_dir)
@@ -289,14 +485,14 @@ def write_outputs(out_dir, arrays, summary, reference=None):
     np.savez_compressed(out / "result.npz", **arrays)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     if arrays["t"].size:
+        period = LOAD_PERIOD_S.get(summary["scenario"])
         plot_deflection(arrays["t"], arrays["probe_deflection"], out / "deflection.png",
-                        title=f"{summary['scenario']} · {summary['solver']} ({summary['form']}, "
-                              f"{summary['modes']} modes) · node {summary['probe_node']}")
+                        title=deflection_title(summary), window=period or 0.05,
+                        window_label="one load period" if period else "last 50 ms")
     if reference is not None:
         np.savez_compressed(out / "reference.npz", **reference)
         plot_figure2(reference, arrays, out / "figure2.png", probe_node=summary["probe_node"],
-                     title=f"{summary['scenario']}, {summary['form']} form, {summary['modes']} modes, "
-                           f"threshold_rel={summary.get('threshold_rel')}, error {summary['probe_error_vs_fixed']:.2%}")
+                     title=figure2_title(summary))
 
 
 def relative_rms(deflection, reference):

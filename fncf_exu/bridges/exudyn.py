@@ -116,7 +116,7 @@ def run_exudyn_ffrf(model, drive, loads, probe_node, dt, t_end, spectral_radius=
     Returns a dict: 't' (N,) = dt, 2dt, ..., t_end; 'probe_deflection' (N, 2) body-frame
     displacement of ``probe_node``; 'wall_time_s' (SolveDynamic only); 'setup_time_s';
     'newton_iterations'; 'jacobian_updates'; 'steps'; plus 'probe_position' (N, 2) global position and
-    'rotation_angle' (N,) of the reference node, for checks.
+    'rotation_angle' (N,) of the reference node, for checks; 'modal_coordinates' (N, m), on ``model.Phi``.
     ``initial_modal_coordinates``/``velocities`` (m,) start the body deformed/moving.
     """
     loads = list(loads)
@@ -240,6 +240,7 @@ def run_exudyn_ffrf(model, drive, loads, probe_node, dt, t_end, spectral_radius=
         'probe_deflection': disp[keep, :2].copy(),
         'probe_position': position[keep, :2].copy(),
         'rotation_angle': coords[keep, 5] + theta0,
+        'modal_coordinates': modal[keep].copy(),
         'mode_energy': 0.5 * modal_t[keep] ** 2 + 0.5 * (model.omega * modal[keep]) ** 2,
         'wall_time_s': wall_time,
         'setup_time_s': setup_time,

@@ -182,13 +182,36 @@ def _check_edges(tri):
 # --------------------------------------------------------------------------- rotor
 
 
-def read_mesh(path):
-    """Read any meshio-readable planar triangle mesh; triangles are oriented CCW."""
+LENGTH_UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3}
+# A body larger than this (in metres, after the unit) is more likely a mesh in mm read as m: warn.
+PLAUSIBLE_EXTENT_M = 10.0
+
+
+class MeshUnitsWarning(UserWarning):
+    """A mesh's size suggests its coordinates are in another length unit than assumed."""
+
+
+def read_mesh(path, length_unit="m"):
+    """Read any meshio-readable planar triangle mesh; triangles are oriented CCW.
+
+    Coordinates are taken in ``length_unit`` (m, cm or mm) and returned in metres. A mesh spanning more
+    than PLAUSIBLE_EXTENT_M metres gets a :class:`MeshUnitsWarning` naming its extent and the unit assumed.
+    """
+    import contextlib
+    import io
     import meshio
+    if length_unit not in LENGTH_UNITS:
+        raise MeshError(f"unknown length unit {length_unit!r}; choose one of {', '.join(LENGTH_UNITS)}")
+    chatter = io.StringIO()
     try:
-        m = meshio.read(path)
-    except Exception as exc:  # meshio raises many types; keep the cause
-        raise MeshError(f"cannot read mesh file {str(path)!r}: {exc}") from exc
+        # meshio prints its own messages and calls sys.exit() on some unreadable files
+        with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
+            m = meshio.read(path)
+    except (Exception, SystemExit) as exc:  # meshio raises many types; keep the cause
+        said = " ".join(chatter.getvalue().split())
+        detail = str(exc) if not isinstance(exc, SystemExit) or exc.code not in (None, 0, 1) else ""
+        reason = "; ".join(x for x in (detail, said) if x) or type(exc).__name__
+        raise MeshError(f"cannot read mesh file {str(path)!r}: {reason}") from None
     points = np.asarray(m.points, dtype=float)
     if points.ndim != 2 or points.shape[1] not in (2, 3):
         raise MeshError(f"{str(path)!r}: points have shape {points.shape}, expected (n, 2|3)")
@@ -203,6 +226,13 @@ def read_mesh(path):
         types = sorted({c.type for c in m.cells})
         raise MeshError(f"{str(path)!r} has no 'triangle' cells (found {types})")
     tri = np.vstack(blocks).astype(np.int64)
+    points = points * LENGTH_UNITS[length_unit]
+    extent = np.ptp(points, axis=0) if points.size else np.zeros(2)
+    if float(np.max(extent)) > PLAUSIBLE_EXTENT_M:
+        import warnings
+        warnings.warn(f"mesh {str(path)!r} spans {extent[0]:.4g} m × {extent[1]:.4g} m with its coordinates "
+                      f"taken in {length_unit}; if they are in mm, read it with length_unit='mm' "
+                      f"(fncf-exu: --length-unit mm)", MeshUnitsWarning, stacklevel=2)
     return TriMesh(points, orient_ccw(points, tri))
 
 

@@ -516,6 +516,7 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     result = Result(n_steps, body, [sensor.node for sensor in mbs.sensors])
     obj = mbs.objects[0]
     checkpoints = Checkpoints(settings, mbs, n_steps, h)
+    checkpoints.solver = solver
     limit = settings.maximumDeflection
     solver.deflection_limit = 0.5 * body.radius if limit is None else float(limit)
     if not (np.isfinite(solver.deflection_limit) and solver.deflection_limit > 0):
@@ -579,7 +580,7 @@ class Checkpoints:
         meta = {"n_steps": self.n_steps, "h": self.h, "modes": int(self.mbs.body.m), "form": self.mbs.form,
                 "completed": k, "basis": basis.state() if hasattr(basis, "state") else {}}
         tmp = str(self.path) + ".tmp.npz"
-        np.savez(tmp, q=state.q, v=state.v, a=state.a, acc=state.acc, lam=state.lam, active=problem.active_modes,
+        np.savez(tmp, **self._matrices(problem), q=state.q, v=state.v, a=state.a, acc=state.acc, lam=state.lam, active=problem.active_modes,
                  t=result.t[:k], delta=result.delta[:k], delta_dot=result.delta_dot[:k],
                  active_modes=result.active_modes[:k], constraint_residual=result.constraint_residual[:k],
                  selection_energy=(result.selection_energy[:k] if result.selection_energy is not None
@@ -607,9 +608,40 @@ class Checkpoints:
         if hasattr(basis, "restore"):
             basis.restore(meta["basis"])
         problem = self.mbs.problem(data["active"])
+        self._seed_matrices(problem, data)
         state = State(t0 + k * self.h, data["q"], data["v"], data["a"], data["acc"], data["lam"])
         self.last = k
         return k, problem, state
+
+    # The iteration matrices in use when the checkpoint was written: a resumed run iterates with the very
+    # same ones (not ones rebuilt at the resume state), so it reproduces the uninterrupted run bitwise.
+    def _matrices(self, problem):
+        solver, h, out = getattr(self, "solver", None), self.h, {}
+        if solver is None:
+            return out
+        template = getattr(solver, "_templates", {}).get((problem.key[0], h))
+        if template is not None:
+            out["mat_template"], out["mat_template_frame"] = template[0], np.float64(template[1])
+        inverse = solver.cache._entries.get((problem.key, h, "inverse"))
+        if inverse is not None:
+            out["mat_inverse"], out["mat_inverse_frame"] = inverse[0], np.float64(inverse[1])
+        lu = solver.cache._entries.get((problem.key, h))
+        if lu is not None:
+            (out["mat_lu"], out["mat_piv"]), out["mat_lu_frame"] = lu[0], np.float64(lu[1])
+        return out
+
+    def _seed_matrices(self, problem, data):
+        solver, h = getattr(self, "solver", None), self.h
+        if solver is None:
+            return
+        if "mat_template" in data:
+            solver.__dict__.setdefault("_templates", {})[(problem.key[0], h)] = (
+                data["mat_template"], float(data["mat_template_frame"]))
+        if "mat_inverse" in data:
+            solver.cache.put((problem.key, h, "inverse"), (np.ascontiguousarray(data["mat_inverse"]),
+                                                          float(data["mat_inverse_frame"])))
+        if "mat_lu" in data:
+            solver.cache.put((problem.key, h), ((data["mat_lu"], data["mat_piv"]), float(data["mat_lu_frame"])))
 
 
 def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, progress, wall_start, start,
