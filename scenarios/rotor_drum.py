@@ -19,6 +19,17 @@ from fncf_exu.rotor.drum import DrumDEM, DrumSettings
 from fncf_exu.coupling.dem_loads import contact_history
 
 
+STEADY_FROM_S = 0.4     # the spin-up ends at 0.3 s; the pile has rearranged by 0.4 s
+
+
+def torque_text(history):
+    """The mean contact moment on the rotor in steady spin, or why there is none."""
+    steady = history.t > STEADY_FROM_S
+    if not np.any(steady):
+        return f"no mean drive torque (the steady spin starts at {STEADY_FROM_S:g} s; run with --t-end > {STEADY_FROM_S:g})"
+    return f"mean drive torque after {STEADY_FROM_S:g} s {history.moment[steady].mean():.2f} N m"
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--modes", type=int, default=50)
@@ -45,9 +56,8 @@ def main(argv=None):
                              progress=fx.print_progress)
     out = result.arrays()
     deflection = out["sensor_values"][:, probe]
-    torque = history.moment[history.t > 0.4].mean() if args.t_end > 0.4 else float("nan")
     print(f"{history.mapped_steps} of {history.dem_steps} DEM steps touched the rotor, "
-          f"{history.n_contacts.mean():.1f} contacts on average; mean drive torque after 0.4 s {torque:.2f} N m")
+          f"{history.n_contacts.mean():.1f} contacts on average; {torque_text(history)}")
     print(f"max |probe deflection| = {1e3 * np.max(np.linalg.norm(deflection, axis=1)):.3f} mm with "
           f"{out['n_active'].mean():.1f} active modes on average; DEM {history.dem_wall_time_s:.1f} s, "
           f"coupling {history.coupling_wall_time_s:.1f} s, structure {result.info['wall_time_s']:.1f} s")

@@ -13,9 +13,10 @@ from fncf_exu.app.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 RESULT_KEYS = {"t", "probe_deflection", "n_active", "active_modes", "mode_energy", "flexible_energy",
                "constraint_residual"}
-SUMMARY_KEYS = {"scenario", "solver", "form", "basis", "modes", "dt", "t_end", "steps", "mesh_nodes",
+SUMMARY_KEYS = {"scenario", "solver", "form", "basis", "modes", "dt_s", "t_end_s", "steps", "mesh_nodes",
                 "mesh_triangles", "wall_time_s", "setup_time_s", "newton_iterations", "factorizations",
-                "max_constraint_residual", "mean_active_modes", "probe_node", "probe_deflection_max", "versions"}
+                "max_constraint_residual", "mean_active_modes", "probe_node", "probe_deflection_max_m", "versions",
+                "units", "material"}
 
 
 @pytest.mark.parametrize("solver", ["fncf", "exudyn-fncf", "exudyn-ffrf"])
@@ -33,7 +34,7 @@ def test_run_writes_results_summary_and_plot(tmp_path, solver):
     assert summary["mesh_nodes"] == 848 and summary["mesh_triangles"] == 1560
     assert summary["form"] == ("ffrf" if solver == "exudyn-ffrf" else "compact")
     assert summary["steps"] == n and summary["probe_node"] == 430
-    assert summary["probe_deflection_max"] == pytest.approx(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1)))
+    assert summary["probe_deflection_max_m"] == pytest.approx(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1)))
     assert (out / "deflection.png").stat().st_size > 10_000
 
 

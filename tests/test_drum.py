@@ -116,8 +116,7 @@ def test_drum_recording_shows_the_scene(tmp_path):
     from pathlib import Path
     from fncf_exu.app.recording import count_entities
     out = tmp_path / "drum"
-    assert main(["run", "rotor-drum", "--modes", "8", "--t-end", "0.1", "--out", str(out), "--quiet",
-                 "--no-reference"]) == 0
+    assert main(["run", "rotor-drum", "--modes", "8", "--t-end", "0.1", "--out", str(out), "--quiet"]) == 0
     rrd = out / "recording.rrd"
     exe = Path(sys.executable).with_name("rerun")
     done = subprocess.run([str(exe), "rrd", "verify", str(rrd)], capture_output=True, text=True)

@@ -1,6 +1,6 @@
 """Cost split of rotor-drum: the whole coupled run against pymunk alone on the same scene.
 
-    python tools/bench_drum.py [--t-end 1.0] [--repeats 3] [--out benchmarks]
+    python tools/bench_drum.py [--t-end 1.0] [--repeats 3] [--out DIR | --update-committed]
 
 Each repeat runs, in this one process and alternately, (a) pymunk alone (no contact reading, no
 structure) and (b) ``fncf-exu run rotor-drum`` with its defaults (variable basis, 50 modes), and
@@ -12,10 +12,10 @@ import statistics
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 from fncf_exu.rotor.drum import DrumDEM, DrumSettings
 from fncf_exu.app.run import RunOptions, run
+from fncf_exu.app.tooling import add_output_options, output_dir, run_tool
 
 
 def main(argv=None):
@@ -23,8 +23,9 @@ def main(argv=None):
     p.add_argument("--t-end", type=float, default=1.0)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--modes", type=int, default=50)
-    p.add_argument("--out", default="benchmarks")
+    add_output_options(p, "bench_drum")
     args = p.parse_args(argv)
+    out = output_dir(args, "bench_drum", quick=args.t_end != 1.0)
     rows = []
     for r in range(args.repeats):
         dem = DrumDEM(DrumSettings(), contacts="none")
@@ -45,12 +46,10 @@ def main(argv=None):
             f"{median['coupled_loop_s']:.2f} s = DEM with contact reading {median['dem_s']:.2f} s + coupling "
             f"{median['coupling_s']:.2f} s + structure {median['structure_s']:.2f} s; ratio **{median['ratio']:.2f}×** "
             f"(all: {', '.join(format(r['ratio'], '.2f') for r in rows)}).\n")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "drum_cost.md").write_text(text)
     print(text)
     return median, rows
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_tool(main, "bench_drum.py"))

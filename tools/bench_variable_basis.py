@@ -1,6 +1,6 @@
 """Variable versus fixed modal basis on rotor-cyclic: run time against error, and the threshold sweep.
 
-    python tools/bench_variable_basis.py [--quick] [--repeats 5] [--out benchmarks]
+    python tools/bench_variable_basis.py [--quick] [--repeats 5] [--out DIR | --update-committed]
 
 1. Speed: the fixed 50-mode basis and the default variable basis run alternately in this one
    process, ``--repeats`` times; the median ratio of their stepping wall times is reported (the
@@ -9,14 +9,14 @@
    the probe-deflection error (relative RMS against the fixed basis in the same form and dt), the
    mean active mode count, the wall time and the reactivation count.
 
-Writes ``variable_basis.csv``, ``variable_basis.md`` and ``variable_basis.png`` in ``--out``.
+Writes ``variable_basis.csv``, ``variable_basis.md`` and ``variable_basis.png`` in ``--out`` (default
+out/bench_variable_basis); ``--update-committed`` replaces the committed ones in benchmarks/.
 """
 import argparse
 import csv
 import statistics
 import sys
 import time
-from pathlib import Path
 
 
 import fncf_exu.system as fs
@@ -24,6 +24,7 @@ from fncf_exu.solvers.basis import VariableBasis
 from fncf_exu.rotor.cases import rotor_cyclic_system
 from fncf_exu.rotor.model import rotor_modal_model
 from fncf_exu.app.run import DEFAULT_THRESHOLD_REL, relative_rms
+from fncf_exu.app.tooling import add_output_options, output_dir, run_tool
 
 CONFIGS = [("seed", "modal"), ("predictive", "modal"), ("predictive", "seed")]
 
@@ -40,13 +41,12 @@ def main(argv=None):
     p.add_argument("--modes", type=int, default=50)
     p.add_argument("--dt", type=float, default=1e-4)
     p.add_argument("--t-end", type=float, default=None)
-    p.add_argument("--out", default="benchmarks")
+    add_output_options(p, "bench_variable_basis")
     args = p.parse_args(argv)
+    out = output_dir(args, "bench_variable_basis", quick=args.quick or args.t_end is not None)
     t_end = args.t_end or (0.1 if args.quick else 1.0)
     thresholds = [1e-2, 1e-4, 1e-6] if args.quick else [10.0 ** -k for k in range(2, 9)]
     repeats = max(3, args.repeats)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     model = rotor_modal_model(args.modes)
     solve(model, args.dt, min(t_end, 0.01))                  # compile / load the kernels first
 
@@ -140,4 +140,4 @@ def _plot(rows, speed, path, t_end):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(run_tool(main, "bench_variable_basis.py"))

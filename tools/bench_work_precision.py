@@ -1,7 +1,8 @@
 """Work-precision: stepping wall time against probe error, for every method family, on one case.
 
     python tools/bench_work_precision.py [--scenario rotor-cyclic|rotor-drum] [--quick]
-                                         [--repeats 3] [--workers 2] [--scheduler ADDRESS] [--out benchmarks]
+                                         [--repeats 3] [--workers 2] [--scheduler ADDRESS]
+                                         [--out DIR | --update-committed]
 
 Reference: FNCF, fixed 50-mode basis, dt = 1.25e-5. Configurations: FNCF fixed m ∈ {5, 10, 20, 50};
 FNCF variable basis, seed and default (predictive) rules, threshold_rel 1e-2 … 1e-8; Exudyn
@@ -13,7 +14,8 @@ coarser steps), so every configuration sees the same loads.
 Runs go through a standard executor: local processes by default, or a dask.distributed cluster
 (``--scheduler ADDRESS``) for sweeps that outgrow one machine. Timings from parallel workers share
 the machine, so compare them as ratios within one sweep.
-Writes ``work_precision_<scenario>.csv``, ``.md`` and ``.png`` in ``--out``.
+Writes ``work_precision_<scenario>.csv``, ``.md`` and ``.png`` in ``--out`` (default out/bench_work_precision);
+``--update-committed`` replaces the committed ones in benchmarks/.
 """
 import argparse
 import csv
@@ -110,6 +112,7 @@ def sweep(configs, repeats, executor):
 
 def main(argv=None):
     from fncf_exu.app.run import relative_rms
+    from fncf_exu.app.tooling import add_output_options, output_dir
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="rotor-cyclic", choices=["rotor-cyclic", "rotor-drum"])
     p.add_argument("--quick", action="store_true", help="a short, small sweep (a check that this works)")
@@ -117,12 +120,11 @@ def main(argv=None):
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scheduler", default=None, help="dask.distributed scheduler address")
     p.add_argument("--t-end", type=float, default=None)
-    p.add_argument("--out", default="benchmarks")
+    add_output_options(p, "bench_work_precision")
     args = p.parse_args(argv)
+    out = output_dir(args, "bench_work_precision", quick=args.quick or args.t_end is not None)
     t_end = args.t_end or (0.05 if args.quick else 1.0)
     repeats = args.repeats if not args.quick else max(1, min(args.repeats, 3))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix="work-precision-"))
     histories = {}
     if args.scenario == "rotor-drum":
@@ -229,4 +231,5 @@ def _plot(rows, path, scenario, t_end):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    from fncf_exu.app.tooling import run_tool
+    sys.exit(run_tool(main, "bench_work_precision.py"))

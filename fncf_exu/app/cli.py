@@ -88,18 +88,26 @@ def main(argv=None):
     parser = _parser()
     args = parser.parse_args(argv)
     try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            try:
-                if args.command == "run":
-                    return _run(args, _given(parser.run_parser, argv))
-                return _modes(args)
-            finally:
-                for w in caught:
-                    print(f"fncf-exu: warning: {w.message}", file=sys.stderr)
+        if args.command == "run":
+            return _run(args, _given(parser.run_parser, argv))
+        return _modes(args)
     except FncfError as err:
         print(f"fncf-exu: error: {type(err).__name__}: {err}", file=sys.stderr)
         return 2
+
+
+def read_mesh_warning(path, length_unit="m", prog="fncf-exu"):
+    """read_mesh, with its units warning printed at once as one line on stderr."""
+    from fncf_exu.fem.mesh import MeshUnitsWarning, read_mesh
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", MeshUnitsWarning)
+        mesh = read_mesh(path, length_unit=length_unit)
+    for w in caught:
+        if issubclass(w.category, MeshUnitsWarning):
+            print(f"{prog}: warning: {w.message}", file=sys.stderr)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return mesh
 
 
 # CLI dests that are not RunOptions fields, or are named differently
@@ -146,7 +154,6 @@ def _run(args, given):
 def _modes(args):
     from fncf_exu.fem.modal import free_free_modes, save_modes_npz
     from fncf_exu.rotor.model import rotor_modal_model
-    from fncf_exu.fem.mesh import read_mesh
     from fncf_exu.app.plots import plot_modes
     from fncf_exu.app.run import check_output_dir, parse_material
     material = parse_material(args.material)
@@ -154,7 +161,7 @@ def _modes(args):
         raise SettingsError("--length-unit applies only to a --mesh file")
     out = check_output_dir(args.out)
     model = rotor_modal_model(args.modes, material=material) if args.mesh is None else \
-        free_free_modes(read_mesh(args.mesh, length_unit=args.length_unit), material, n_modes=args.modes)
+        free_free_modes(read_mesh_warning(args.mesh, args.length_unit), material, n_modes=args.modes)
     save_modes_npz(model, out / "modes.npz")
     plot_modes(model, out / "modes.png")
     freqs = ", ".join(f"{f:.1f}" for f in model.frequencies_hz[:6])
