@@ -7,11 +7,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_variable_basis_benchmark_quick(tmp_path):
+def test_variable_basis_benchmark_quick(tmp_path, monkeypatch):
     module = runpy.run_path(str(ROOT / "tools" / "bench_variable_basis.py"))
-    speed, rows = module["main"](["--quick", "--repeats", "3", "--out", str(tmp_path)])
+    monkeypatch.chdir(tmp_path)                     # no --out: the default folder, relative to where it runs
+    speed, rows = module["main"](["--quick", "--repeats", "3"])
+    assert not (tmp_path / "benchmarks").exists()
     for name in ("variable_basis.csv", "variable_basis.md", "variable_basis.png"):
-        assert (tmp_path / name).stat().st_size > 500
+        assert (tmp_path / "out" / "bench_variable_basis" / name).stat().st_size > 500
     assert len(speed["ratios"]) == 3 and speed["error"] < 0.01
     predictive = [r for r in rows if r["rule"] == "predictive" and r["energy"] == "modal"]
     errors = [r["error"] for r in predictive]
