@@ -389,6 +389,17 @@ def _drum_inputs(options, out_dir, resume, progress):
         history = ContactHistory.load(Path(out_dir) / "contact_force.npz")
         frames, times = load_frames(Path(out_dir) / "dem_frames.npz")
         return history, frames, times
+    history, frames = _drum_history(options, progress)
+    times = {"dem_wall_time_s": history.dem_wall_time_s, "coupling_wall_time_s": history.coupling_wall_time_s,
+             "dem_steps": history.dem_steps}
+    if out_dir is not None:
+        history.save(Path(out_dir) / "contact_force.npz")
+        save_frames(Path(out_dir) / "dem_frames.npz", frames, times)
+    return history, frames, times
+
+
+def _drum_history(options, progress):
+    """Run the pymunk drum once on the structural grid (one-way coupling): (history, scene frames)."""
     from fncf_exu.rotor.drum import DrumDEM, DrumSettings
     from fncf_exu.coupling.dem_loads import contact_history
     from fncf_exu.rotor.mesher import rotor_mesh
@@ -396,12 +407,7 @@ def _drum_inputs(options, out_dir, resume, progress):
     frames = []
     history = contact_history(dem, rotor_mesh(), options.dt, options.t_end, progress=progress,
                               frame_rate=options.scene_rate, frames=frames)
-    times = {"dem_wall_time_s": history.dem_wall_time_s, "coupling_wall_time_s": history.coupling_wall_time_s,
-             "dem_steps": history.dem_steps}
-    if out_dir is not None:
-        history.save(Path(out_dir) / "contact_force.npz")
-        save_frames(Path(out_dir) / "dem_frames.npz", frames, times)
-    return history, frames, times
+    return history, frames
 
 
 def save_frames(path, frames, times):
