@@ -255,7 +255,7 @@ class GeneralizedAlpha:
         if not hasattr(problem, "unknown_index"):
             return None
         templates = self.__dict__.setdefault("_templates", {})
-        key = (problem.key[0], h)
+        key = (problem.key[:2], h)
         if key not in templates:
             full = problem.full_problem()
             S = problem.unknown_index
