@@ -142,3 +142,80 @@ class SliderCrankFlexible:
 
     def mid_span_node(self, mesh):
         return self.rod.mid_span_node(mesh)
+
+
+# ---- the FNCF systems of these scenarios ------------------------------------------------------------
+def pendulum_flexible_system(model, scenario=PendulumFlexible(), form="auto", **body_options):
+    """mbs of pendulum-flexible: the beam's left edge node set (uniform weights) joined to ground by a
+    revolute joint at the origin, gravity −y, released from horizontal at rest.
+
+    Sensor names: ``tip_deflection`` (body frame), ``tip_position`` (global), ``hinge_reaction`` (the force
+    of the joint on the beam), ``energy`` (total)."""
+    from fncf_exu import system as fs
+    from fncf_exu.items.joint_revolute_2d import RevoluteJoint2D
+    from fncf_exu.items.load_mass_proportional import LoadMassProportional
+    from fncf_exu.items.markers import MarkerBodyPosition, MarkerSuperElementPosition
+    from fncf_exu.items.sensors import SensorEnergy, SensorNodeDeflection, SensorObject, SensorSuperElement
+
+    mbs = fs.MainSystem()
+    beam = mbs.AddObject(fs.ObjectFNCF(model, form, **body_options))
+    ground = mbs.AddObject(fs.ObjectGround())
+    hinge = mbs.AddMarker(MarkerSuperElementPosition(beam, scenario.hinge_nodes(model)))
+    pivot = mbs.AddMarker(MarkerBodyPosition(ground, (0.0, 0.0)))
+    joint = mbs.AddObject(RevoluteJoint2D((pivot, hinge)))
+    mbs.AddLoad(LoadMassProportional(beam, (0.0, -scenario.gravity)))
+    tip = scenario.tip_node(model)
+    mbs.sensor_names = {
+        "tip_deflection": mbs.AddSensor(SensorNodeDeflection(tip, beam)),
+        "tip_position": mbs.AddSensor(SensorSuperElement(bodyNumber=beam, meshNodeNumber=tip,
+                                                         outputVariableType="Position")),
+        "hinge_reaction": mbs.AddSensor(SensorObject(joint)),
+        "energy": mbs.AddSensor(SensorEnergy("total")),
+    }
+    _name_sensors(mbs)
+    return mbs
+
+
+def slider_crank_flexible_system(model, scenario=SliderCrankFlexible(), form="auto", **body_options):
+    """mbs of slider-crank-flexible: rigid crank (natural coordinates) about the origin with its angle
+    prescribed, the flexible rod joined to the crank pin and to the slider by revolute joints on its end
+    node sets, the slider a point mass on a prismatic joint along x.
+
+    Sensor names: ``mid_span_deflection`` (body frame of the rod), ``slider_position`` (global)."""
+    from fncf_exu import system as fs
+    from fncf_exu.items.joint_prismatic_2d import PrismaticJoint2D
+    from fncf_exu.items.joint_revolute_2d import RevoluteJoint2D
+    from fncf_exu.items.markers import MarkerBodyPosition, MarkerBodyRigid, MarkerSuperElementPosition
+    from fncf_exu.items.sensors import SensorMarker, SensorNodeDeflection
+
+    r, length = scenario.crank_length, scenario.rod.length
+    mbs = fs.MainSystem()
+    rod = mbs.AddObject(fs.ObjectFNCF(model, form, referencePosition=(r, 0.0), **body_options))
+    ground = mbs.AddObject(fs.ObjectGround())
+    crank = mbs.AddObject(fs.ObjectRigidBody2D(physicsMass=scenario.crank_mass,
+                                               physicsInertia=scenario.crank_mass * r ** 2 / 12.0,
+                                               physicsCenterOfMass=(0.5 * r, 0.0)))
+    slider = mbs.AddObject(fs.ObjectMassPoint2D(physicsMass=scenario.slider_mass, referencePosition=(r + length, 0.0)))
+    g0 = mbs.AddMarker(MarkerBodyPosition(ground, (0.0, 0.0)))
+    g_frame = mbs.AddMarker(MarkerBodyRigid(ground, (0.0, 0.0)))
+    c0 = mbs.AddMarker(MarkerBodyPosition(crank, (0.0, 0.0)))
+    c_pin = mbs.AddMarker(MarkerBodyPosition(crank, (r, 0.0)))
+    rod_pin = mbs.AddMarker(MarkerSuperElementPosition(rod, scenario.crank_pin_nodes(model)))
+    rod_end = mbs.AddMarker(MarkerSuperElementPosition(rod, scenario.slider_nodes(model)))
+    s0 = mbs.AddMarker(MarkerBodyPosition(slider))
+    mbs.AddObject(RevoluteJoint2D((g0, c0)))
+    mbs.AddObject(fs.PrescribedRotation(scenario.drive, crank))
+    mbs.AddObject(RevoluteJoint2D((c_pin, rod_pin)))
+    mbs.AddObject(RevoluteJoint2D((rod_end, s0)))
+    mbs.AddObject(PrismaticJoint2D((g_frame, s0), axisMarker0=(1.0, 0.0)))
+    mbs.sensor_names = {
+        "mid_span_deflection": mbs.AddSensor(SensorNodeDeflection(scenario.mid_span_node(model), rod)),
+        "slider_position": mbs.AddSensor(SensorMarker(s0, "Position")),
+    }
+    _name_sensors(mbs)
+    return mbs
+
+
+def _name_sensors(mbs):
+    for name, number in mbs.sensor_names.items():
+        mbs.sensors[number].name = name

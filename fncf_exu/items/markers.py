@@ -69,7 +69,7 @@ class MarkerSuperElementPosition(_Marker):
         if w.shape != nodes.shape or not np.all(np.isfinite(w)):
             raise SettingsError(f"MarkerSuperElementPosition: {w.size} weighting factors for {nodes.size} nodes")
         if abs(w.sum() - 1.0) > 1e-12:
-            raise SettingsError(f"MarkerSuperElementPosition weighting factors must sum to 1, got {w.sum()!r}")
+            raise SettingsError(f"MarkerSuperElementPosition weighting factors must sum to 1, got {float(w.sum())!r}")
         return obj.position_map(nodes=nodes, weights=w)
 
 

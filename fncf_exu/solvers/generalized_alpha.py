@@ -290,10 +290,11 @@ class GeneralizedAlpha:
             Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact)
             ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
             floats = np.array([h, c_acc, bt, beta_p, gm, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                               nt.modifiedNewtonContractivity])
+                               nt.modifiedNewtonContractivity, gm / (bt * h)])
             status, iterations, norms = kernels.newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv,
                                                             problem.group, problem._px, problem._py, ints, floats)
             self.stats.newton_iterations += iterations
+            self.stats.factorizations += int(norms[3])
             if status == kernels.CONVERGED:
                 break
             if status == kernels.NOT_FINITE:

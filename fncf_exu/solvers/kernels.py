@@ -73,6 +73,37 @@ def constraint_max(q, F, P, nc):
 
 
 @njit(cache=True)
+def iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J):
+    """J = [[M + (K + H(λ) − ∂Q/∂q + γ' D)/β', C_qᵀ], [C_q, 0]] at (q, λ), in place."""
+    (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P
+    nq = q.size
+    J[:, :] = 0.0
+    J[:nq, :nq] = M
+    for t in range(k_r.size):
+        J[k_r[t], k_c[t]] += k_v[t] / beta_p
+    for t in range(d_r.size):
+        J[d_r[t], d_c[t]] += gamma_p * d_v[t] / beta_p
+    for f in active_fns:
+        for t in range(ql_ptr[f], ql_ptr[f + 1]):
+            J[ql_row[t], ql_j[t]] -= ql_coef[t] * F[f] / beta_p
+    for t in range(cq_row.size):
+        r, j, k, cf = nq + cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
+        J[r, j] += cf * q[k]
+        J[r, k] += cf * q[j]
+        J[j, r] += cf * q[k]
+        J[k, r] += cf * q[j]
+        w = cf * lam[cq_row[t]] / beta_p
+        J[j, k] += w
+        J[k, j] += w
+    for t in range(cl_row.size):
+        r, j = nq + cl_row[t], cl_j[t]
+        cf = cl_coef[t] * F[cl_fn[t]]
+        J[r, j] += cf
+        J[j, r] += cf
+
+
+@njit(cache=True)
 def _rotate(x, px, py, phi):
     c, s = np.cos(phi), np.sin(phi)
     for i in range(px.size):
@@ -98,12 +129,14 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     """Modified Newton on (q̈, λ) from the guess (a, lam), in place. Returns (status, iterations, norms).
 
     ints = [rot_c, rot_s (positions of cos/sin of the rotating frame, -1: no frame reuse), max_iter, fresh]
-    floats = [h, c_acc, β, β', γ, frame angle of Jinv, rtol, atol, contractivity]
+    floats = [h, c_acc, β, β', γ, frame angle of Jinv, rtol, atol, contractivity, γ' = γ/(βh)]
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
+    Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
+    the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
     """
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
-    rtol, atol, contractivity = floats[6], floats[7], floats[8]
+    rtol, atol, contractivity, gamma_p = floats[6], floats[7], floats[8], floats[9]
     nq = a.size
     n = nq + lam.size
     rhs = np.empty(n)
@@ -111,7 +144,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     v = np.empty(nq)
     active_fns = active_functions(F)
     err_prev = np.inf
-    norms = np.zeros(3)
+    norms = np.zeros(4)
     for it in range(1, max_iter + 1):
         for i in range(nq):
             acc = acc_base[i] + c_acc * a[i]
@@ -157,7 +190,16 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         contraction = err / err_prev
         err_prev = err
         if contraction > contractivity and not fresh:
-            return REFRESH, it, norms
+            if rot_c >= 0:
+                return REFRESH, it, norms
+            for i in range(nq):        # the iterate's q, λ: rebuild the matrix there
+                q[i] = q_base[i] + h * h * bt * (acc_base[i] + c_acc * a[i])
+            J = np.empty((n, n))
+            iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J)
+            Jinv[:, :] = np.linalg.inv(J)
+            norms[3] += 1.0
+            fresh = True
+            err_prev = np.inf
     return NOT_CONVERGED, max_iter, norms
 
 
@@ -182,14 +224,14 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     bound_pos, bound_w, bound_body = bound
     rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, rq_pos, rec_q, rv_rec, rl_pos, rec_lam = rec
     h, c_acc, bt, gm = floats[0], floats[1], floats[2], floats[4]
-    am, af = floats[9], floats[10]
+    am, af = floats[10], floats[11]
     nq, m = q.size, omega.size
     nc = lam.size
     ma = delta_pos.size
     r = rho_pos.size
     rule = int(selection[0])
     thr_abs, thr_rel, previous_total, hysteresis = selection[1], selection[2], selection[3], selection[4]
-    step_floats = floats[:9].copy()
+    step_floats = floats[:10].copy()
     step_ints = ints.copy()
     a_new = np.empty(nq)
     lam_new = np.empty(nc)
@@ -201,7 +243,8 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         n_bodies = max(n_bodies, bound_body[k] + 1)
     body_bound = np.zeros(max(n_bodies, 1))
     iterations = 0
-    norms = np.zeros(3)
+    refreshes = 0.0
+    norms = np.zeros(4)
     for i in range(i0, i1):
         for k in range(nq):
             q_base[k] = q[k] + h * v[k] + h * h * (0.5 - bt) * acc[k]
@@ -213,6 +256,8 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         status, its, norms = newton_step(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
                                          step_ints, step_floats)
         iterations += its
+        refreshes += norms[3]
+        norms[3] = refreshes
         if status != CONVERGED:
             return status, i, iterations, norms, previous_total
         step_ints[3] = 0
@@ -305,7 +350,7 @@ def warm_up():
     n = 2
     x = [np.zeros(1) for _ in range(5)]
     ints = np.array([-1, -1, 2, 1], dtype=np.int64)
-    floats = np.array([1e-3, 1.0, 0.25, 1.0, 0.5, 0.0, 1e-10, 1e-15, 0.3, 0.0, 0.5])
+    floats = np.array([1e-3, 1.0, 0.25, 1.0, 0.5, 0.0, 1e-10, 1e-15, 0.3, 2000.0, 0.0, 0.5])
     m = 1
     basis = (np.zeros(m, dtype=np.int64), i64, i64, i64, np.ones(m), np.zeros(m), np.zeros((1, m)), np.zeros((0, 0)))
     bound = (i64, f64, i64)
@@ -315,5 +360,5 @@ def warm_up():
               np.zeros(1, dtype=np.int64), i64, i64, ints, floats, np.array([0.0, 0.0, 0.1, np.inf, 1.0, 1e-8]),
               basis, bound, rec, 0, 1)
     newton_step(np.zeros(1), np.zeros(0), np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), P, np.eye(1),
-                np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:9])
+                np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:10])
     constraint_max(np.zeros(1), np.ones(1), P, 0)

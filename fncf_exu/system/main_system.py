@@ -234,6 +234,8 @@ class MainSystem:
         self.basis_body = fncf[0] if fncf else None
         self.full, self.asm = full, asm
         self.modal_loads = asm.modal_loads
+        for marker in self.markers:
+            marker.position(self)          # every marker must name an existing body and point
         for s in self.sensors:
             s.check(self)
         self._check_redundant(full)
@@ -259,8 +261,6 @@ class MainSystem:
         F = np.array([f.value(0.0) if f.value is not None else 0.0 for f in full.functions])
         arrays = full.reduced(np.arange(full.nq), np.arange(full.nc))
         C = arrays.constraint_jacobian(F, self._q0)
-        if full.nc > full.nq:
-            raise SettingsError(f"overconstrained system: {full.nc} constraints on {full.nq} coordinates")
         s = np.linalg.svd(C, compute_uv=False)
         tol = 1e-10 * max(1.0, s[0])
         rank = int(np.sum(s > tol))
@@ -820,7 +820,8 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                           nt.modifiedNewtonContractivity, solver.alpha_m, solver.alpha_f])
+                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h), solver.alpha_m,
+                           solver.alpha_f])
         rec = _record_data(result, problem)
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
@@ -828,6 +829,8 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
             selection, problem.basis_data(dwell), problem.bound_data(solver.deflection_limits), rec, i, stop)
         _store_records(result, problem, rec, i, i_ret + (1 if status == kernels.SELECT else 0))
         solver.stats.newton_iterations += iterations
+        solver.stats.factorizations += int(norms[3])
+        solver.stats.jacobian_updates += int(norms[3])
         fresh_needed = False
         if status in (kernels.DONE, kernels.SELECT):
             done = i_ret if status == kernels.DONE else i_ret + 1
