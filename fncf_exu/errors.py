@@ -13,6 +13,11 @@ class MaterialError(FncfError, ValueError):
     """A material parameter is outside its physical range."""
 
 
+class FEModelError(FncfError, ValueError):
+    """FE matrices or modes are unusable: wrong size for the mesh, not finite, not symmetric, modes not
+    mass-normalised or not eigenmodes, a mode basis that contains rigid-body motion."""
+
+
 class ModeCountError(FncfError, ValueError):
     """More (or fewer) modes were requested than the mesh supports."""
 

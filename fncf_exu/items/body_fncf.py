@@ -34,9 +34,24 @@ class FormSpec:
     orthonormal_pairs: tuple
 
     def G(self, X):
-        """(..., d, r) matrices with A @ X == G(X) @ ρ, for X of shape (..., 2)."""
+        """(..., d, r) matrices with A @ X == G(X) @ ρ, for X of shape (..., 2) or (..., 3).
+
+        3D form: G(X) = kron(Xᵀ, I₃) with all three coordinates (z = 0 for a planar mesh). A planar
+        form accepts a 3D X only if its z is zero (it cannot carry X_z).
+        """
         X = np.asarray(X, dtype=float)
         out = np.zeros(X.shape[:-1] + (self.d, self.r))
+        if X.shape[-1] == 3:
+            if self.d == 2:
+                if np.any(X[..., 2] != 0):
+                    raise SettingsError(f"form {self.name!r} is planar and cannot carry z "
+                                        f"coordinates (max |z| = {np.abs(X[..., 2]).max():.3g}); use '3d'")
+                X = X[..., :2]
+            else:
+                for axis in range(3):
+                    for col in range(3):
+                        out[..., axis, 3 * col + axis] = X[..., col]
+                return out
         x, y = X[..., 0], X[..., 1]
         if self.name == "compact":
             out[..., 0, 0], out[..., 0, 1] = x, -y
@@ -118,6 +133,11 @@ class FNCFBody:
         self.model = model
         self.form = form
         self.spec = FORM_SPECS[form]
+        dim = getattr(model, "dim", 2)
+        if dim == 3 and form != "3d":
+            raise SettingsError(f"form {form!r} is planar; a 3D model ({model.n_nodes} nodes with "
+                                f"x, y, z) needs form '3d'")
+        self.dim = dim
         d, r, m, n = self.spec.d, self.spec.r, model.n_modes, model.n_nodes
         self.d, self.r, self.m, self.n = d, r, m, n
         self.nq_full = d + r + m * (1 + r)
@@ -128,7 +148,7 @@ class FNCFBody:
         self._layouts = {}
 
         # N_p blocks: B = [B_t, B_rho, 0, B_gamma] (d n × nq), built column-wise
-        modes = model.mode_vectors()                     # (m, n, 2)
+        modes = model.mode_vectors()                     # (m, n, dim)
         G_X = self.spec.G(model.nodes)                    # (n, d, r)
         G_phi = self.spec.G(modes)                        # (m, n, d, r)
         B = np.zeros((n, d, self.nq_full))
@@ -137,12 +157,16 @@ class FNCFBody:
         B[:, :, d + r + m:] = G_phi.transpose(1, 2, 0, 3).reshape(n, d, m * r)
         self.B = B.reshape(n * d, self.nq_full)
 
-        M_scalar_nodes = _nodal_scalar_mass(model.mass)   # kron(M_s, I_2) == mass, SPEC §7
-        MB = np.empty_like(self.B).reshape(n, d, -1)
-        Bn = B
-        for axis in range(d):
-            MB[:, axis, :] = M_scalar_nodes @ Bn[:, axis, :]
-        self.mass_full = self.B.T @ MB.reshape(n * d, -1)
+        if dim == 3:
+            # M = Bᵀ M_FE B with the FE mass as given (lumped, consistent, point masses)
+            self.mass_full = self.B.T @ np.asarray(model.mass @ self.B)
+        else:
+            M_scalar_nodes = _nodal_scalar_mass(model.mass)   # kron(M_s, I_2) == mass, SPEC §7
+            MB = np.empty_like(self.B).reshape(n, d, -1)
+            Bn = B
+            for axis in range(d):
+                MB[:, axis, :] = M_scalar_nodes @ Bn[:, axis, :]
+            self.mass_full = self.B.T @ MB.reshape(n * d, -1)
         self.mass_full = 0.5 * (self.mass_full + self.mass_full.T)
         gamma_rows = d + r + m + np.arange(m * r)
         self.mass_gamma_frame = np.ascontiguousarray(self.mass_full[np.ix_(gamma_rows, np.arange(d + r))])
@@ -269,9 +293,49 @@ class FNCFBody:
         return 0.5 * delta_d ** 2 + 0.5 * (self.omega[lay.active_modes] * delta) ** 2
 
     def deflection(self, lay, q, node):
-        """Body-frame deflection (2,) of one node: Σ φ_pk δ_k."""
-        Phi = self.model.Phi
-        return Phi[2 * node:2 * node + 2, lay.active_modes] @ q[lay.delta]
+        """Body-frame deflection (dim,) of one node: Σ φ_pk δ_k."""
+        Phi, k = self.model.Phi, self.dim
+        return Phi[k * node:k * node + k, lay.active_modes] @ q[lay.delta]
+
+    def node_set_matrix(self, lay, nodes, weights):
+        """(d, nq) matrix W·B of a node-set marker: x̄ = Σ w_i x_i = (W B) q (Exudyn's
+        ``MarkerSuperElementPosition``, weights used as given)."""
+        nodes = np.asarray(nodes, dtype=int)
+        w = np.asarray(weights, dtype=float)
+        if nodes.ndim != 1 or w.shape != nodes.shape or nodes.size == 0:
+            raise SettingsError(f"node set needs equally long 1D nodes and weights, got "
+                                f"{nodes.shape} and {w.shape}")
+        if nodes.min() < 0 or nodes.max() >= self.n:
+            raise SettingsError(f"node set has nodes outside [0, {self.n}): "
+                                f"{nodes[(nodes < 0) | (nodes >= self.n)].tolist()}")
+        Bn = self.B[:, lay.full_index].reshape(self.n, self.d, -1)
+        return np.einsum("i,ijk->jk", w, Bn[nodes])
+
+    def initial_velocity(self, lay, q, velocity=None, angular_velocity=None, delta_dot=None):
+        """q̇ of a free rigid motion at q: ṫ = ``velocity`` (of the frame origin), Ȧ = ω̃A
+        (``angular_velocity`` ω, global; a scalar about z in the planar forms), δ̇ = ``delta_dot``,
+        γ̇_k = δ̇_k ρ + δ_k ρ̇ (consistent with the bilinear constraints at velocity level)."""
+        v = np.zeros(lay.nq)
+        _, rho, delta, _ = self.split(lay, q)
+        if velocity is not None:
+            v[lay.t] = np.asarray(velocity, dtype=float)[:self.d]
+        rho_d = np.zeros(self.r)
+        if angular_velocity is not None:
+            w = np.atleast_1d(np.asarray(angular_velocity, dtype=float))
+            if self.form == "compact":
+                rho_d = float(w[-1]) * np.array([-rho[1], rho[0]])
+            elif self.d == 2:
+                A = self.spec.rotation(rho)
+                rho_d = (float(w[-1]) * np.array([[0.0, -1.0], [1.0, 0.0]]) @ A).flatten(order="F")
+            else:
+                wx, wy, wz = (w if w.size == 3 else np.array([0.0, 0.0, w[-1]]))
+                W = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+                rho_d = (W @ self.spec.rotation(rho)).flatten(order="F")
+        v[lay.rho] = rho_d
+        dd = np.zeros(lay.ma) if delta_dot is None else np.asarray(delta_dot, dtype=float)
+        v[lay.delta] = dd
+        v[lay.gamma] = (np.outer(dd, rho) + np.outer(delta, rho_d)).ravel()
+        return v
 
     def positions(self, lay, q):
         """Deformed global node positions (n, d)."""
