@@ -141,9 +141,9 @@ def run_exudyn_rotor_disc(dt=STEP, t_end=END_TIME, spectral_radius=SPECTRAL_RADI
     if newton_relative_tolerance is not None:
         ti.newton.relativeTolerance = newton_relative_tolerance
     ti.generalizedAlpha.spectralRadius = spectral_radius
-    settings.solutionSettings.solutionWritePeriod = SAMPLE_PERIOD
-    settings.solutionSettings.sensorsWritePeriod = SAMPLE_PERIOD
-    settings.solutionSettings.writeSolutionToFile = False
+    settings.solution.file.writePeriod = SAMPLE_PERIOD      # = solutionSettings.solutionWritePeriod
+    settings.solution.sensors.writePeriod = SAMPLE_PERIOD   # = solutionSettings.sensorsWritePeriod
+    settings.solution.file.write = False                    # = solutionSettings.writeSolutionToFile
     start = time.perf_counter()
     try:
         mbs.SolveDynamic(settings)

@@ -194,7 +194,7 @@ def read_tet_mesh(path):
     import meshio
     try:
         m = meshio.read(path)
-    except Exception as exc:  # meshio raises many types; keep the cause
+    except (Exception, SystemExit) as exc:  # meshio raises many types (and exits on bad XML)
         raise MeshError(f"cannot read mesh file {str(path)!r}: {exc}") from exc
     points = np.asarray(m.points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3:

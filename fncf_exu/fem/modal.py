@@ -435,8 +435,8 @@ def _check_matrix(name, A, size):
         coo = D.tocoo()
         k = int(np.argmax(np.abs(coo.data)))
         i, j = int(coo.row[k]), int(coo.col[k])
-        raise FEModelError(f"{name} matrix is not symmetric: entry ({i}, {j}) = {A[i, j]!r} but "
-                           f"({j}, {i}) = {A[j, i]!r} (|A − Aᵀ| = {asym:.3g}, max |A| = {scale:.3g})")
+        raise FEModelError(f"{name} matrix is not symmetric: entry ({i}, {j}) = {float(A[i, j])!r} but "
+                           f"({j}, {i}) = {float(A[j, i])!r} (|A − Aᵀ| = {asym:.3g}, max |A| = {scale:.3g})")
 
 
 def check_modal_model(model):
@@ -464,20 +464,20 @@ def check_modal_model(model):
     dev = np.abs(Gm - np.eye(Gm.shape[0]))
     if dev.max() > _MASS_NORMAL_TOL:
         i, j = np.unravel_index(np.argmax(dev), dev.shape)
-        raise FEModelError(f"modes are not mass-normalised: (ΦᵀMΦ)[{i}, {j}] = {Gm[i, j]!r} "
+        raise FEModelError(f"modes are not mass-normalised: (ΦᵀMΦ)[{i}, {j}] = {float(Gm[i, j])!r} "
                            f"(expected {float(i == j)})")
     Gk = Phi.T @ (model.stiffness @ Phi)
     scale = max(float(np.max(omega ** 2)), float(np.abs(Gk).max()), 1e-300)
     off = np.abs(Gk - np.diag(np.diag(Gk))) / scale
     if off.max() > _MODAL_K_RTOL:     # the FNCF body's modal K is diagonal
         i, j = np.unravel_index(np.argmax(off), off.shape)
-        raise FEModelError(f"modal stiffness ΦᵀKΦ is not diagonal: entry [{i}, {j}] = {Gk[i, j]!r} "
+        raise FEModelError(f"modal stiffness ΦᵀKΦ is not diagonal: entry [{i}, {j}] = {float(Gk[i, j])!r} "
                            f"(max diagonal {scale:.6g}); re-diagonalise the basis (Ritz step)")
     dev = np.abs(np.diag(Gk) - omega ** 2) / scale
     if dev.max() > _OMEGA_RTOL:
         k = int(np.argmax(dev))
-        raise FEModelError(f"omega[{k}] = {omega[k]!r} rad/s does not match the mode: "
-                           f"sqrt((ΦᵀKΦ)[{k}, {k}]) = {np.sqrt(max(Gk[k, k], 0.0))!r}")
+        raise FEModelError(f"omega[{k}] = {float(omega[k])!r} rad/s does not match the mode: "
+                           f"sqrt((ΦᵀKΦ)[{k}, {k}]) = {float(np.sqrt(max(Gk[k, k], 0.0)))!r}")
     R = np.asarray(model.rigid)
     n_rigid = 3 if dim == 2 else 6
     if R.shape != (N, n_rigid):
