@@ -159,3 +159,39 @@ class SensorEnergy(_Sensor):
         out = {"kinetic": kinetic, "elastic": elastic, "potential": potential,
                "total": kinetic + elastic + potential}[self.kind]
         return out[:, None]
+
+
+@dataclass(eq=False)
+class SensorBody(_Sensor):
+    """``AngularVelocity`` of a body frame (global; planar: about z), from ω̃ = Ȧ Aᵀ."""
+    bodyNumber: int
+    outputVariableType: str = "AngularVelocity"
+
+    def check(self, mbs):
+        if self.outputVariableType != "AngularVelocity":
+            raise SettingsError(f"SensorBody outputVariableType must be 'AngularVelocity', got "
+                                f"{self.outputVariableType!r}")
+        obj = mbs.object_of(self.bodyNumber, self)
+        if getattr(obj, "kind", None) not in ("fncf", "rigid"):
+            raise SettingsError(f"SensorBody needs a body with an orientation, body {self.bodyNumber} is "
+                                f"{type(obj).__name__}")
+
+    def _rho(self, mbs):
+        obj = mbs.object_of(self.bodyNumber, self)
+        return obj, mbs.coordinate_index(self.bodyNumber)[obj.rotation_index()]
+
+    def needs(self, mbs):
+        return self._rho(mbs)[1], np.zeros(0, dtype=int)
+
+    def evaluate(self, mbs, rec):
+        obj, rho = self._rho(mbs)
+        r, rd = rec.q[:, rho], rec.v[:, rho]
+        if rho.size == 2:                       # compact planar: ω = c ṡ − s ċ
+            return (r[:, 0] * rd[:, 1] - r[:, 1] * rd[:, 0])[:, None]
+        d = int(round(np.sqrt(rho.size)))
+        A = r.reshape(-1, d, d).transpose(0, 2, 1)        # column-major vec(A)
+        Ad = rd.reshape(-1, d, d).transpose(0, 2, 1)
+        W = Ad @ A.transpose(0, 2, 1)
+        if d == 2:
+            return W[:, 1, 0][:, None]
+        return np.column_stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]])
