@@ -71,6 +71,31 @@ FORM_SPECS = {
 }
 
 
+def modal_damping(omega, dampingRatio=0.0, massProportionalDamping=0.0, stiffnessProportionalDamping=0.0):
+    """d_k of D = diag(d) on the modal coordinates: 2 ζ_k ω_k + α + β ω_k² (SPEC §12).
+
+    ``dampingRatio`` ζ is one value or one per mode; (α, β) is Rayleigh damping on the deformation
+    only (mass-normalised modes: α·I + β·Ω², as Exudyn's FFRF interface builds it). The sum of both
+    is allowed, as in Exudyn.
+
+    >>> modal_damping(np.array([10.0, 20.0]), 0.05, 1.0, 0.01).tolist()
+    [3.0, 7.0]
+    """
+    omega = np.asarray(omega, dtype=float)
+    zeta = np.asarray(dampingRatio, dtype=float)
+    if zeta.ndim > 1 or (zeta.ndim == 1 and zeta.size != omega.size):
+        raise SettingsError(f"dampingRatio must be one value or one per mode ({omega.size}), got shape {zeta.shape}")
+    bad = ~np.isfinite(zeta) | (zeta < 0)
+    if np.any(bad):
+        raise SettingsError(f"dampingRatio must be finite and >= 0, got {zeta[bad].ravel()[0]!r}"
+                            + (f" (mode {int(np.flatnonzero(bad)[0])})" if zeta.ndim else ""))
+    for name, value in (("massProportionalDamping", massProportionalDamping),
+                        ("stiffnessProportionalDamping", stiffnessProportionalDamping)):
+        if not (np.isscalar(value) and np.isfinite(value) and value >= 0):
+            raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}")
+    return 2.0 * zeta * omega + float(massProportionalDamping) + float(stiffnessProportionalDamping) * omega ** 2
+
+
 def resolve_form(form, planar_scene=True):
     """The cheapest form that is exact for the scene; ``auto`` → ``compact`` for a planar scene."""
     if form == "auto":
@@ -112,7 +137,7 @@ class FNCFBody:
     All full-size matrices are built once here; :meth:`layout` and the ``*_reduced`` methods select.
     """
 
-    def __init__(self, model, form="compact"):
+    def __init__(self, model, form="compact", damping=None):
         if form not in FORM_SPECS:
             raise SettingsError(f"unknown FNCF form {form!r}; choose one of {', '.join(FORMS)}")
         self.model = model
@@ -148,6 +173,12 @@ class FNCFBody:
         self.mass_gamma_frame = np.ascontiguousarray(self.mass_full[np.ix_(gamma_rows, np.arange(d + r))])
         self.stiffness_diag_full = np.zeros(self.nq_full)
         self.stiffness_diag_full[d + r:d + r + m] = self.omega ** 2
+        # modal damping d_k on q_δ: D δ̇ with δ̇ the body-frame deformation rate (objective)
+        self.damping = np.zeros(m) if damping is None else np.asarray(damping, dtype=float).copy()
+        if self.damping.shape != (m,) or not np.all(np.isfinite(self.damping)) or np.any(self.damping < 0):
+            raise SettingsError(f"damping must be {m} finite values >= 0, got shape {self.damping.shape}")
+        self.damping_diag_full = np.zeros(self.nq_full)
+        self.damping_diag_full[d + r:d + r + m] = self.damping
 
     # ---- active sets -------------------------------------------------------------------------
     def layout(self, active_modes=None):
@@ -157,6 +188,7 @@ class FNCFBody:
             lay = Layout(self.spec, self.m, key)
             lay.mass = self.mass_full[np.ix_(lay.full_index, lay.full_index)]
             lay.stiffness_diag = self.stiffness_diag_full[lay.full_index]
+            lay.damping_diag = self.damping_diag_full[lay.full_index]
             self._layouts[key] = lay
         return lay
 

@@ -3,7 +3,8 @@
 The physics enters as a *problem* object (see :class:`fncf_exu.system.AssembledProblem`):
 
 - ``mass``: constant (nq × nq) matrix, may be singular;
-- ``residual(t, q, a, lam)``: M a + K q + C_qᵀ λ − Q(q, t);
+- ``residual(t, q, a, lam, v)``: M a + K q + D v + C_qᵀ λ − Q(q, t);
+- ``damping_diag``: the diagonal of the constant damping matrix D (zero outside q_δ);
 - ``constraints(t, q)``: c(q, t);
 - ``jacobians(t, q, lam)``: (K_t, C_q) with K_t = ∂(K q + C_qᵀ λ − Q)/∂q;
 - ``acceleration_constraint_term(t, q, v)``: c̈ − C_q q̈;
@@ -126,7 +127,7 @@ class GeneralizedAlpha:
         a = np.zeros_like(q)
         if self.alpha_settings.computeInitialAccelerations:
             Kt, Cq = problem.jacobians(t, q, lam)
-            rhs_q = -problem.residual(t, q, np.zeros_like(q), lam)   # Q − K q at λ = 0
+            rhs_q = -problem.residual(t, q, np.zeros_like(q), lam, v)   # Q − K q − D v at λ = 0
             rhs_c = -problem.acceleration_constraint_term(t, q, v)
             A = np.block([[problem.mass, Cq.T], [Cq, np.zeros((nc, nc))]])
             sol = la.solve(A, np.concatenate([rhs_q, rhs_c]))
@@ -169,13 +170,13 @@ class GeneralizedAlpha:
         err_prev = np.inf
         norms = []
         for iteration in range(1, self.newton.maxIterations + 1):
-            r = problem.residual(t1, q, a, lam)
+            r = problem.residual(t1, q, a, lam, v)
             g = problem.constraints(t1, q)
             rhs = -np.concatenate([r, beta_p * g])
             if not np.all(np.isfinite(rhs)):
                 raise self._diverged("residual is not finite", step_index, t1, norms, problem)
             if lu is None:
-                J = self._iteration_matrix(problem, t1, q, lam, beta_p)
+                J = self._iteration_matrix(problem, t1, q, lam, beta_p, h)
                 lu = la.lu_factor(J, check_finite=False)
                 frame_angle = problem.frame_angle(q)
                 self.stats.factorizations += 1
@@ -235,7 +236,7 @@ class GeneralizedAlpha:
             S = problem.unknown_index
             cached = (np.ascontiguousarray(la.inv(J_full[np.ix_(S, S)], check_finite=False)), frame)
         else:
-            J = self._iteration_matrix(problem, t1, q, lam, beta_p)
+            J = self._iteration_matrix(problem, t1, q, lam, beta_p, h)
             cached = (np.ascontiguousarray(la.inv(J, check_finite=False)), problem.frame_angle(q))
         # C order: the compiled kernels are specialised (and warmed up) for C-contiguous arrays
         self.stats.factorizations += 1
@@ -259,15 +260,20 @@ class GeneralizedAlpha:
             x = np.zeros(n_full)
             x[S] = np.concatenate([q, lam])
             q_full, lam_full = x[:full.lay.nq], x[full.lay.nq:]
-            templates[key] = (self._iteration_matrix(full, t1, q_full, lam_full, beta_p), full.frame_angle(q_full))
+            templates[key] = (self._iteration_matrix(full, t1, q_full, lam_full, beta_p, h),
+                              full.frame_angle(q_full))
         return templates[key]
 
-    def _iteration_matrix(self, problem, t1, q, lam, beta_p):
+    def _iteration_matrix(self, problem, t1, q, lam, beta_p, h):
         Kt, Cq = problem.jacobians(t1, q, lam)
         self.stats.jacobian_updates += 1
         nq, nc = q.size, Cq.shape[0]
         J = np.empty((nq + nc, nq + nc))
         J[:nq, :nq] = problem.mass + Kt / beta_p
+        damping = getattr(problem, "damping_diag", None)
+        if damping is not None and np.any(damping):
+            gamma_p = self.gamma / (self.beta * h)           # ∂v/∂q along the step
+            J[np.arange(nq), np.arange(nq)] += (gamma_p / beta_p) * damping
         J[:nq, nq:] = Cq.T
         J[nq:, :nq] = Cq
         J[nq:, nq:] = 0.0
@@ -288,9 +294,9 @@ class GeneralizedAlpha:
             ints = np.array([kd.d, kd.r, kd.L, kd.ma, kd.n_pin, kd.has_drive, kd.n_rigid, nt.maxIterations, fresh],
                             dtype=np.int64)
             floats = np.array([h, c_acc, bt, beta_p, theta, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                               nt.modifiedNewtonContractivity])
-            status, iterations, norms = kernels.newton_step(a, lam, q_base, acc_base, kd.mass, kd.kdiag, P, Jinv,
-                                                            kd.pairs, kd.px, kd.py, ints, floats)
+                               nt.modifiedNewtonContractivity, gm])
+            status, iterations, norms = kernels.newton_step(a, lam, q_base, v_base, acc_base, kd.mass, kd.kdiag,
+                                                            kd.ddiag, P, Jinv, kd.pairs, kd.px, kd.py, ints, floats)
             self.stats.newton_iterations += iterations
             if status == kernels.CONVERGED:
                 break

@@ -15,8 +15,8 @@ CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE =
 
 
 @njit(cache=True)
-def _residual(q, a, lam, mass, kdiag, P, theta, d, r, L, ma, pairs, n_pin, has_drive, beta_p, out):
-    """out[:nq] = −(M a + K q − P ρ + C_qᵀ λ), out[nq:] = −β' c(q)."""
+def _residual(q, v, a, lam, mass, kdiag, ddiag, P, theta, d, r, L, ma, pairs, n_pin, has_drive, beta_p, out):
+    """out[:nq] = −(M a + K q + D v − P ρ + C_qᵀ λ), out[nq:] = −β' c(q); D = diag(ddiag) (modal damping on q_δ)."""
     nq = q.size
     n_orth = pairs.shape[0]
     rho0 = d
@@ -25,6 +25,8 @@ def _residual(q, a, lam, mass, kdiag, P, theta, d, r, L, ma, pairs, n_pin, has_d
     res = mass @ a
     for i in range(nq):
         res[i] += kdiag[i] * q[i]
+        if ddiag[i] != 0.0:
+            res[i] += ddiag[i] * v[i]
     for i in range(nq):
         acc = 0.0
         for k in range(r):
@@ -74,27 +76,30 @@ def _rotate(x, px, py, phi):
 
 
 @njit(cache=True)
-def newton_step(a, lam, q_base, acc_base, mass, kdiag, P, Jinv, pairs, px, py, ints, floats):
+def newton_step(a, lam, q_base, v_base, acc_base, mass, kdiag, ddiag, P, Jinv, pairs, px, py, ints, floats):
     """Modified Newton on (q̈, λ) from the guess (a, lam), in place. Returns (status, iterations, norms).
 
     ints = [d, r, L, m_active, n_pin, has_drive, n_rigid, max_iter, fresh]
-    floats = [h, c_acc, β, β', θ(t), frame angle of Jinv, rtol, atol, contractivity]
+    floats = [h, c_acc, β, β', θ(t), frame angle of Jinv, rtol, atol, contractivity, γ]
+    Jinv must include the damping term γ'/β'·D (γ' = γ/(βh)) next to K/β'.
     (packed: numba's dispatch cost grows with the argument count).
     """
     d, r, L, ma, n_pin, has_drive, n_rigid, max_iter, fresh = (ints[0], ints[1], ints[2], ints[3], ints[4],
                                                                 ints[5] != 0, ints[6], ints[7], ints[8] != 0)
     h, c_acc, bt, beta_p, theta, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
-    rtol, atol, contractivity = floats[6], floats[7], floats[8]
+    rtol, atol, contractivity, gm = floats[6], floats[7], floats[8], floats[9]
     nq = a.size
     n = nq + lam.size
     rhs = np.empty(n)
     q = np.empty(nq)
+    vel = np.empty(nq)
     err_prev = np.inf
     norms = np.zeros(3)
     for it in range(1, max_iter + 1):
         for i in range(nq):
             q[i] = q_base[i] + h * h * bt * (acc_base[i] + c_acc * a[i])
-        _residual(q, a, lam, mass, kdiag, P, theta, d, r, L, ma, pairs, n_pin, has_drive, beta_p, rhs)
+            vel[i] = v_base[i] + h * gm * (acc_base[i] + c_acc * a[i])
+        _residual(q, vel, a, lam, mass, kdiag, ddiag, P, theta, d, r, L, ma, pairs, n_pin, has_drive, beta_p, rhs)
         rmax = 0.0
         for i in range(n):
             if not np.isfinite(rhs[i]):
@@ -167,14 +172,14 @@ def warm_up():
     eye = np.eye(nq + nc)
     pairs = np.zeros((1, 2), dtype=np.int64)
     idx = np.array([0, 2, 5], dtype=np.int64)
-    newton_step(np.zeros(nq), np.zeros(nc), q, q, np.eye(nq), np.zeros(nq), np.zeros((nq, 2)), eye, pairs,
-                idx, idx + 1, np.array([2, 2, 2, 1, 2, 1, 4, 1, 1], dtype=np.int64),
-                np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3]))
+    newton_step(np.zeros(nq), np.zeros(nc), q, np.zeros(nq), q, np.eye(nq), np.zeros(nq), np.zeros(nq),
+                np.zeros((nq, 2)), eye, pairs, idx, idx + 1, np.array([2, 2, 2, 1, 2, 1, 4, 1, 1], dtype=np.int64),
+                np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3, 0.5]))
     constraint_max(q, 0.0, 2, 2, 2, 1, pairs, 2, True)
     m, n = 2, 3
     ints = np.array([2, 2, 2, 1, 2, 1, 4, 1, 1], dtype=np.int64)
     floats = np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3, 0.0, 0.5, 0.5])
-    integrate(q.copy(), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nc), np.eye(nq), np.zeros(nq),
+    integrate(q.copy(), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nc), np.eye(nq), np.zeros(nq), np.zeros(nq),
               np.zeros((1, nq, 2)), np.zeros((n, 1)), np.zeros(n), np.arange(1, n + 1) * 1e-4, eye, pairs, idx,
               idx + 1, ints, floats, np.array([1.0, 0.0, 0.1, np.inf, 1.0, 1e-8, 1.0]), np.array([0], dtype=np.int64),
               np.ones(m), np.ones(m), np.zeros(m), np.zeros((1, m)), np.zeros((m * 2, 4)), np.zeros((n, m)), np.zeros((n, m)),
@@ -185,7 +190,7 @@ DONE, SELECT = 10, 11
 
 
 @njit(cache=True)
-def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_table, t_table, Jinv, pairs, px, py,
+def integrate(q, v, a, acc, lam, mass, kdiag, ddiag, load_patterns, load_table, theta_table, t_table, Jinv, pairs, px, py,
               ints, floats, selection, active, omega, phi_max, dwell_until, modal_patterns, mass_gamma_frame,
               rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, i0, i1):
     """Steps i0..i1-1 of a run with tabulated loads and drive angles, recording as it goes.
@@ -193,7 +198,7 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
     Returns (status, i, iterations, norms, previous_total): DONE after step i1-1; SELECT after step i
     when the basis may change its active set (the Python basis decides); REFRESH / NOT_CONVERGED /
     NOT_FINITE before step i, with the state left at step i-1.
-    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f, γ].
+    ints, floats: as :func:`newton_step`, floats[:9] then [α_m, α_f, γ]; ddiag: diagonal damping (on q_δ).
     selection = [rule (0 none, 1 predictive, 2 seed), threshold_abs, threshold_rel, previous total energy,
     hysteresis (predictive: drop below threshold / hysteresis), constraint tolerance, deflection limit]; a
     converged step whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound
@@ -207,7 +212,9 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
     n_rigid = d + r
     rule = int(selection[0])
     thr_abs, thr_rel, previous_total, hysteresis = selection[1], selection[2], selection[3], selection[4]
-    step_floats = floats[:9].copy()
+    step_floats = np.empty(10)
+    step_floats[:9] = floats[:9]
+    step_floats[9] = gm
     step_ints = ints.copy()
     P = np.zeros((nq, r))
     a_new = np.empty(nq)
@@ -232,8 +239,8 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
                     for c in range(r):
                         P[row, c] += value * load_patterns[j, row, c]
         step_floats[4] = theta_table[i]
-        status, its, norms = newton_step(a_new, lam_new, q_base, acc_base, mass, kdiag, P, Jinv, pairs, px, py,
-                                         step_ints, step_floats)
+        status, its, norms = newton_step(a_new, lam_new, q_base, v_base, acc_base, mass, kdiag, ddiag, P, Jinv, pairs,
+                                         px, py, step_ints, step_floats)
         iterations += its
         if status != CONVERGED:
             return status, i, iterations, norms, previous_total

@@ -18,7 +18,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from fncf_exu.solvers.basis import FixedBasis
-from fncf_exu.items.body_fncf import FNCFBody, resolve_form
+from fncf_exu.items.body_fncf import FNCFBody, modal_damping, resolve_form
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 from fncf_exu.solvers.generalized_alpha import GeneralizedAlpha, GeneralizedAlphaSettings, NewtonSettings, State
 
@@ -77,11 +77,24 @@ def time_step_settings(dt, t_end, t_start=0.0):
 # ---- items of a system --------------------------------------------------------------------------
 @dataclass(eq=False)
 class ObjectFNCF:
-    """An FNCF flexible body of ``model`` in ``form`` (auto | 3d | planar | compact)."""
+    """An FNCF flexible body of ``model`` in ``form`` (auto | 3d | planar | compact).
+
+    Structural damping D δ̇ on the modal coordinates (SPEC §12): ``dampingRatio`` ζ (one value or one per
+    mode) gives 2 ζ_k ω_k; Rayleigh ``massProportionalDamping`` α and ``stiffnessProportionalDamping`` β give
+    α + β ω_k² (on the deformation only, as Exudyn's FFRF interface). Default: undamped.
+    """
     model: object
     form: str = "auto"
     initialModalCoordinates: np.ndarray = None      # δ(0), all modes
     initialModalVelocities: np.ndarray = None       # δ̇(0)
+    dampingRatio: object = 0.0
+    massProportionalDamping: float = 0.0
+    stiffnessProportionalDamping: float = 0.0
+
+    def modal_damping(self):
+        """d_k (m,) of D = diag(d) on q_δ."""
+        return modal_damping(self.model.omega, self.dampingRatio, self.massProportionalDamping,
+                             self.stiffnessProportionalDamping)
 
 
 @dataclass(eq=False)
@@ -221,7 +234,7 @@ class MainSystem:
             raise SettingsError("the system has no body; call mbs.AddObject(ObjectFNCF(...)) first")
         obj = self.objects[0]
         self.form = resolve_form(obj.form, planar_scene=True)   # every item here lies in the xy plane
-        self.body = FNCFBody(obj.model, self.form)
+        self.body = FNCFBody(obj.model, self.form, damping=obj.modal_damping())
         self.pinned = any(isinstance(c, PinnedReference) for c in self.constraints)
         drives = [c for c in self.constraints if isinstance(c, PrescribedRotation)]
         if len(drives) > 1:
@@ -259,6 +272,8 @@ class AssembledProblem:
         self.n_rigid = self.body.d + self.body.r
         self.mass = lay.mass
         self.kdiag = lay.stiffness_diag
+        self.damping_diag = lay.damping_diag
+        self._damped = bool(np.any(self.damping_diag))
         d = self.body.d
         self.n_pin = d if mbs.pinned else 0
         self.n_drive = 1 if mbs.drive is not None else 0
@@ -347,7 +362,7 @@ class AssembledProblem:
         if kd is None:
             spec = self.body.spec
             kd = self._kernel_data = SimpleNamespace(
-                mass=np.ascontiguousarray(self.mass), kdiag=self.kdiag, d=spec.d, r=spec.r, L=spec.column_length,
+                mass=np.ascontiguousarray(self.mass), kdiag=self.kdiag, ddiag=self.damping_diag, d=spec.d, r=spec.r, L=spec.column_length,
                 ma=self.lay.ma, pairs=np.array(spec.orthonormal_pairs, dtype=np.int64), n_pin=self.n_pin,
                 has_drive=bool(self.n_drive), px=self._px.astype(np.int64), py=self._py.astype(np.int64),
                 n_rigid=self.n_rigid)
@@ -376,9 +391,11 @@ class AssembledProblem:
             self._load_t = t
         return self._P
 
-    def residual(self, t, q, a, lam):
+    def residual(self, t, q, a, lam, v):
         lay = self.lay
         r = self.mass @ a + self.kdiag * q - self.load_matrix(t) @ q[lay.rho]
+        if self._damped:
+            r += self.damping_diag * v
         r += self.body.constraint_jacobian_T_times(lay, q, lam[:lay.nc])
         k = lay.nc
         if self.n_pin:
@@ -686,8 +703,8 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
                            solver.alpha_m, solver.alpha_f, solver.gamma])
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
-            q, v, a, acc, lam, kd.mass, kd.kdiag, problem.load_patterns, tables.loads, tables.theta, times, Jinv,
-            kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, body.phi_max, dwell,
+            q, v, a, acc, lam, kd.mass, kd.kdiag, kd.ddiag, problem.load_patterns, tables.loads, tables.theta, times,
+            Jinv, kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, body.phi_max, dwell,
             problem.modal_patterns, body.mass_gamma_frame, result.delta, result.delta_dot, result.active_modes,
             result.constraint_residual, result.selection_energy, i, stop)
         solver.stats.newton_iterations += iterations
