@@ -13,5 +13,5 @@ from fncf_exu.items.body_fncf import FNCFBody  # noqa: F401
 from fncf_exu.rotor.loads import CyclicForce, NodalLoad, rotor_cyclic_loads  # noqa: F401
 from fncf_exu.rotor.drive import RotorDrive  # noqa: F401
 from fncf_exu.system import (LoadBodyNodal, LoadBodyNodalTable, MainSystem, ObjectFNCF, PinnedReference,  # noqa: F401
-                             PrescribedRotation, SensorNodeDeflection, SimulationSettings, SolveDynamic,
+                             PrescribedRotation, SensorNodeDeflection, SimulationSettings, SolveDynamic, SolveStatic,
                              print_progress, time_step_settings)

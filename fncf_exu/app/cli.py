@@ -40,6 +40,14 @@ def _parser():
     run.add_argument("--dt", type=float, default=1e-4)
     run.add_argument("--t-end", type=float, default=1.0)
     run.add_argument("--spectral-radius", type=float, default=0.9)
+    run.add_argument("--damping-ratio", type=float, default=None, metavar="Z",
+                     help="modal damping ratio of every mode (default 0.02; 0 if --rayleigh is given)")
+    run.add_argument("--rayleigh", type=float, nargs=2, default=None, metavar=("A", "B"),
+                     help="Rayleigh damping alpha + beta*omega_k^2 on the modal coordinates")
+    run.add_argument("--initial-state", default="static", choices=["static", "rest"],
+                     help="static: equilibrium of the t = 0 loads (SolveStatic); rest: undeformed")
+    run.add_argument("--drive", default="linear", choices=["linear", "smooth"],
+                     help="omega ramp 0.2-0.3 s: linear, or smooth (C2, 10t^3-15t^4+6t^5)")
     run.add_argument("--out", default=None, help="output folder (default out/SCENARIO)")
     run.add_argument("--quiet", action="store_true", help="no progress line")
 
@@ -72,7 +80,9 @@ def _run(args):
                          reference=not args.no_reference, rerun=not args.no_rerun,
                          exaggeration=args.exaggeration, dem_dt=args.dem_dt, seed=args.seed,
                          scene_rate=args.scene_rate, checkpoint_every=args.checkpoint_every,
-                         progress=not args.quiet)
+                         progress=not args.quiet, damping_ratio=args.damping_ratio,
+                         rayleigh=None if args.rayleigh is None else tuple(args.rayleigh),
+                         initial_state=args.initial_state, drive=args.drive)
     _, summary = run(options, args.out, resume=args.resume)
     keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
             "max_constraint_residual", "probe_deflection_max", "probe_error_vs_fixed", "reference_wall_time_s",

@@ -11,6 +11,7 @@ from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
 SCENARIOS = ("rotor-cyclic", "rotor-drum")
+INITIAL_STATES = ("static", "rest")
 
 
 @dataclass
@@ -37,6 +38,22 @@ class RunOptions:
     seed: int = 0
     checkpoint_every: float = 0.0   # seconds of simulated time; checkpoints go to DIR/checkpoint.npz
     progress: bool = True
+    damping_ratio: float = None     # modal ζ; None: DEFAULT_DAMPING_RATIO, or 0 when rayleigh is given
+    rayleigh: tuple = None          # (α, β): α + β ω_k² on the modal coordinates
+    initial_state: str = "static"   # static: equilibrium of the t = 0 loads (SolveStatic); rest: δ = 0
+    drive: str = "linear"           # ω ramp profile: linear or smooth (C²)
+
+    def damping(self):
+        """(ζ, (α, β) or None) of the run."""
+        from fncf_exu.rotor.cases import DEFAULT_DAMPING_RATIO
+        zeta = self.damping_ratio
+        if zeta is None:
+            zeta = DEFAULT_DAMPING_RATIO if self.rayleigh is None else 0.0
+        return zeta, None if self.rayleigh is None else tuple(float(x) for x in self.rayleigh)
+
+    def make_drive(self):
+        from fncf_exu.rotor.drive import RotorDrive
+        return RotorDrive(profile=self.drive)
 
     def validate(self):
         if self.scenario not in SCENARIOS:
@@ -56,6 +73,14 @@ class RunOptions:
             raise SettingsError(f"exaggeration must be finite and > 0, got {self.exaggeration!r}")
         if not (np.isfinite(self.scene_rate) and self.scene_rate > 0):
             raise SettingsError(f"scene_rate must be finite and > 0, got {self.scene_rate!r}")
+        if self.initial_state not in INITIAL_STATES:
+            raise SettingsError(f"unknown initial state {self.initial_state!r}; choose one of {', '.join(INITIAL_STATES)}")
+        if self.rayleigh is not None and len(self.rayleigh) != 2:
+            raise SettingsError(f"rayleigh takes two values (alpha, beta), got {self.rayleigh!r}")
+        from fncf_exu.items.body_fncf import modal_damping
+        zeta, rayleigh = self.damping()
+        modal_damping(np.ones(1), zeta, *(rayleigh or (0.0, 0.0)))
+        self.make_drive()
         self.make_basis()
 
     def make_basis(self):
@@ -115,7 +140,7 @@ def run(options, out_dir=None, resume=False):
     setup_modes = time.perf_counter() - setup_start
     settings_start = time.perf_counter()
     from fncf_exu.rotor.cases import rotor_cyclic_system
-    from fncf_exu.system import SolveDynamic, print_progress, time_step_settings
+    from fncf_exu.system import SolveDynamic, SolveStatic, print_progress, time_step_settings
 
     settings = time_step_settings(options.dt, options.t_end)
     settings.timeIntegration.generalizedAlpha.spectralRadius = options.spectral_radius
@@ -129,6 +154,7 @@ def run(options, out_dir=None, resume=False):
         raise SettingsError(f"nothing to resume: {str(checkpoint)!r} does not exist")
     progress = print_progress if options.progress else None
     history = scene = None
+    zeta, rayleigh = options.damping()
     if options.scenario == "rotor-drum" and resume:
         from fncf_exu.coupling.dem_loads import ContactHistory
         history, scene = ContactHistory.load(Path(out_dir) / "contact_force.npz"), []
@@ -136,14 +162,18 @@ def run(options, out_dir=None, resume=False):
         history, scene = _drum_history(options, progress)
         if out_dir is not None:
             history.save(Path(out_dir) / "contact_force.npz")
+    if history is not None:
         from fncf_exu.rotor.cases import rotor_drum_system
 
         def make_system(form):
-            return rotor_drum_system(model, history, form)
+            return rotor_drum_system(model, history, form, drive=options.make_drive(), damping_ratio=zeta,
+                                     rayleigh=rayleigh)
     else:
         def make_system(form):
-            return rotor_cyclic_system(model, form)
+            return rotor_cyclic_system(model, form, drive=options.make_drive(), damping_ratio=zeta, rayleigh=rayleigh)
     mbs = make_system(options.form)
+    if options.initial_state == "static" and not resume:
+        SolveStatic(mbs, settings)      # the start: equilibrium of the t = 0 loads, in the body's initial state
     form = mbs.form if options.solver != "exudyn-ffrf" else "ffrf"
     error = None
     delta = angles = None
@@ -163,7 +193,10 @@ def run(options, out_dir=None, resume=False):
         angles = np.array([mbs.drive_function.angle(t) for t in arrays["t"]])
         basis_info = {k: info.get(k) for k in ("reactivations", "deactivations", "discarded_energy", "discard_bound")}
         if options.basis == "variable" and options.reference and error is None:
-            fixed = SolveDynamic(make_system(options.form), time_step_settings(options.dt, options.t_end))
+            fixed_mbs = make_system(options.form)
+            if options.initial_state == "static":
+                SolveStatic(fixed_mbs, settings)
+            fixed = SolveDynamic(fixed_mbs, time_step_settings(options.dt, options.t_end))
             reference = _fncf_arrays(fixed)
             basis_info["reference_wall_time_s"] = fixed.info["wall_time_s"]
             basis_info["probe_error_vs_fixed"] = relative_rms(arrays["probe_deflection"], reference["probe_deflection"])
@@ -179,8 +212,11 @@ def run(options, out_dir=None, resume=False):
             loads = replay_loads(history)
         else:
             loads = mbs.load_list
+        obj = mbs.objects[0]
         out = run_exudyn_ffrf(model, mbs.drive_function, loads, PROBE_NODE, options.dt, options.t_end,
-                              spectral_radius=options.spectral_radius)
+                              spectral_radius=options.spectral_radius, damping=obj.modal_damping(),
+                              initial_modal_coordinates=obj.initialModalCoordinates,
+                              initial_modal_velocities=obj.initialModalVelocities)
         setup_time = setup_modes + out["setup_time_s"]
         arrays, info = _exudyn_arrays(out, model), out
 
@@ -197,6 +233,7 @@ def run(options, out_dir=None, resume=False):
         "probe_deflection_max": float(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1)))
         if arrays["t"].size else 0.0,
         "spectral_radius": options.spectral_radius,
+        "damping_ratio": zeta, "rayleigh": rayleigh, "initial_state": options.initial_state, "drive": options.drive,
         **basis_info,
         **({"threshold_abs": options.threshold_abs, "threshold_rel": options.make_basis().threshold_rel,
             "energy": options.energy, "reactivation": options.reactivation, "hysteresis": options.hysteresis,

@@ -109,7 +109,7 @@ def _newton_counts(mbs):
 
 def run_exudyn_ffrf(model, drive, loads, probe_node, dt, t_end, spectral_radius=0.9,
                     newton_relative_tolerance=1e-10, verbose=False,
-                    initial_modal_coordinates=None, initial_modal_velocities=None):
+                    initial_modal_coordinates=None, initial_modal_velocities=None, damping=None):
     """Simulate ``model`` pinned at the body origin, rotation prescribed by ``drive``, under
     body-frame ``loads``, with Exudyn's ``ObjectFFRFreducedOrder`` and generalized-α.
 
@@ -117,7 +117,9 @@ def run_exudyn_ffrf(model, drive, loads, probe_node, dt, t_end, spectral_radius=
     displacement of ``probe_node``; 'wall_time_s' (SolveDynamic only); 'setup_time_s';
     'newton_iterations'; 'jacobian_updates'; 'steps'; plus 'probe_position' (N, 2) global position and
     'rotation_angle' (N,) of the reference node, for checks.
-    ``initial_modal_coordinates``/``velocities`` (m,) start the body deformed/moving.
+    ``initial_modal_coordinates``/``velocities`` (m,) start the body deformed/moving. ``damping`` (m,):
+    modal damping d_k, set as ``dampingMatrixReduced`` = diag(d) (the same D as the FNCF body; for
+    Rayleigh damping it equals the interface's α·M_red + β·K_red up to K_red's round-off).
     """
     loads = list(loads)
     steps = _check_inputs(model, loads, probe_node, dt, t_end, spectral_radius,
@@ -151,6 +153,14 @@ def run_exudyn_ffrf(model, drive, loads, probe_node, dt, t_end, spectral_radius=
         rotationMatrixRef=np.array([[c0, -s0, 0.0], [s0, c0, 0.0], [0.0, 0.0, 1.0]]),
         initialAngularVelocity=[0.0, 0.0, float(drive.angular_velocity(0.0))])
     n_rigid, n_modal, o_ffrf = body['nRigidBody'], body['nGenericODE2'], body['oFFRFreducedOrder']
+    if damping is not None:
+        damping = np.asarray(damping, dtype=float)
+        if damping.shape != (m,) or not np.all(np.isfinite(damping)) or np.any(damping < 0):
+            raise SettingsError(f"damping must be {m} finite values >= 0, got shape {damping.shape}")
+        if np.any(damping):
+            matrix = exu.MatrixContainer()
+            matrix.SetWithDenseMatrix(np.diag(damping), useDenseMatrix=False)
+            mbs.SetObjectParameter(o_ffrf, 'dampingMatrixReduced', matrix)
 
     if initial_modal_coordinates is not None or initial_modal_velocities is not None:
         for key, value in (('initialCoordinates', initial_modal_coordinates),
@@ -256,7 +266,8 @@ def run_exudyn_fncf(mbs_fncf, simulation_settings, newton_relative_tolerance=1e-
     NodeGenericODE2 + ObjectGenericODE2 carry the constant M and K and the body-frame loads
     (``forceUserFunction``, Q = P(t) ρ); one ObjectConnectorCoordinateVector carries every
     constraint (orthonormality, bilinear, pin, drive) through ``constraintUserFunction`` and its
-    dense ``jacobianUserFunction``. Returns a dict like :func:`run_exudyn_ffrf`.
+    dense ``jacobianUserFunction``; the body's modal damping is ObjectGenericODE2's ``dampingMatrix``.
+    Returns a dict like :func:`run_exudyn_ffrf`.
     """
     import exudyn as exu
     import exudyn.itemInterface as eii
@@ -282,6 +293,7 @@ def run_exudyn_fncf(mbs_fncf, simulation_settings, newton_relative_tolerance=1e-
 
     mbs.AddObject(eii.ObjectGenericODE2(nodeNumbers=[node], massMatrix=problem.mass,
                                         stiffnessMatrix=np.diag(problem.kdiag),
+                                        dampingMatrix=np.diag(problem.damping_diag),
                                         forceUserFunction=body_loads if mbs_fncf.loads else 0))
     ground = mbs.AddNode(eii.NodePointGround())
     markers = [mbs.AddMarker(eii.MarkerNodeCoordinates(nodeNumber=node)),

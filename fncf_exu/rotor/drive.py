@@ -1,39 +1,62 @@
-"""The rotor drive: θ(t) of SPEC §1."""
+"""The rotor drive: θ(t) of SPEC §1, with a linear or a C² (smooth) ω ramp (SPEC §12)."""
 from dataclasses import dataclass
 
 import numpy as np
 
 from fncf_exu.errors import SettingsError
 
+PROFILES = ("linear", "smooth")
+
 
 @dataclass(frozen=True)
 class RotorDrive:
-    """Prescribed rotation angle: rest, linear ramp of ω from ``t_start`` to ``t_full``, then constant.
+    """Prescribed rotation angle: rest, a ramp of ω from ``t_start`` to ``t_full``, then constant.
+
+    ``profile`` "linear": ω rises linearly (θ̈ jumps at both ends of the ramp); "smooth": ω = ω_max·s(τ)
+    with s = 10τ³ − 15τ⁴ + 6τ⁵, τ = (t − t_start)/(t_full − t_start), so ω is C² (θ̈ continuous and
+    zero at both ends). Both reach the same angle at ``t_full``.
 
     >>> drive = RotorDrive()
     >>> round(drive.angular_velocity(0.25), 6), round(drive.angular_velocity(0.5), 6)
     (5.235988, 10.471976)
     >>> drive.angle(0.1)
     0.0
+    >>> smooth = RotorDrive(profile="smooth")
+    >>> round(smooth.angular_velocity(0.25), 6), smooth.angular_acceleration(0.2), smooth.angle(0.4) == drive.angle(0.4)
+    (5.235988, 0.0, True)
     """
     omega_max: float = 100.0 * 2.0 * np.pi / 60.0   # 100 rpm, SPEC §1
     t_start: float = 0.2
     t_full: float = 0.3
+    profile: str = "linear"
 
     def __post_init__(self):
         if not (np.isfinite(self.omega_max) and 0 <= self.t_start < self.t_full):
             raise SettingsError(f"drive needs finite omega_max and 0 <= t_start < t_full, got "
                                 f"omega_max={self.omega_max!r}, t_start={self.t_start!r}, t_full={self.t_full!r}")
+        if self.profile not in PROFILES:
+            raise SettingsError(f"unknown drive profile {self.profile!r}; choose one of {', '.join(PROFILES)}")
+
+    def _tau(self, t):
+        return (t - self.t_start) / (self.t_full - self.t_start)
 
     def angular_acceleration(self, t):
-        return self.omega_max / (self.t_full - self.t_start) if self.t_start <= t < self.t_full else 0.0
+        if not self.t_start <= t < self.t_full:
+            return 0.0
+        ramp = self.t_full - self.t_start
+        if self.profile == "linear":
+            return self.omega_max / ramp
+        tau = self._tau(t)
+        return self.omega_max / ramp * 30.0 * tau * tau * (1.0 - tau) ** 2
 
     def angular_velocity(self, t):
-        ramp = self.t_full - self.t_start
         if t < self.t_start:
             return 0.0
         if t < self.t_full:
-            return self.omega_max * (t - self.t_start) / ramp
+            if self.profile == "linear":
+                return self.omega_max * (t - self.t_start) / (self.t_full - self.t_start)
+            tau = self._tau(t)
+            return self.omega_max * tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
         return self.omega_max
 
     def angle(self, t):
@@ -41,5 +64,8 @@ class RotorDrive:
         if t < self.t_start:
             return 0.0
         if t < self.t_full:
-            return 0.5 * self.omega_max * (t - self.t_start) ** 2 / ramp
+            if self.profile == "linear":
+                return 0.5 * self.omega_max * (t - self.t_start) ** 2 / ramp
+            tau = self._tau(t)
+            return self.omega_max * ramp * tau ** 4 * (2.5 - 3.0 * tau + tau * tau)
         return 0.5 * self.omega_max * ramp + self.omega_max * (t - self.t_full)

@@ -513,6 +513,102 @@ class Result:
                 "constraint_residual": self.constraint_residual[:k]}
 
 
+def _frame_derivatives(spec, theta):
+    """(dρ/dθ, d²ρ/dθ²) of a rotation by θ about z, in the form's ρ."""
+    c, s = np.cos(theta), np.sin(theta)
+    if spec.name == "compact":
+        return np.array([-s, c]), np.array([-c, -s])
+    d2 = np.zeros((spec.d, spec.d))
+    d2[:2, :2] = [[-c, s], [-s, -c]]
+    return _planar_rotation_rate(spec, theta), d2.flatten(order="F")
+
+
+def _static_modal_coordinates(problem, t):
+    """δ of the steady state in the body frame at time t: δ̇ = δ̈ = 0, the frame at θ(t) turning at
+    ω(t), ω̇(t). With γ = δ ρ the equations projected on the deformation (virtual δδ_k with δγ_k = ρ δδ_k,
+    which the bilinear multipliers do no work on) are linear in δ:
+    Eᵀ (M (a₀ + A δ) + K E δ − P(t) ρ) = 0, E = ∂q/∂δ, A = ∂q̈/∂δ (damping does no work: δ̇ = 0)."""
+    mbs, body, lay = problem.mbs, problem.body, problem.lay
+    drive = mbs.drive
+    theta, w, dw = (float(drive.angle(t)), float(drive.angular_velocity(t)),
+                    float(drive.angular_acceleration(t))) if drive else (0.0, 0.0, 0.0)
+    rho = body.spec.rho_of_angle(theta)
+    rho_1, rho_2 = _frame_derivatives(body.spec, theta)
+    rho_dd = dw * rho_1 + w * w * rho_2
+    ma, r = lay.ma, body.r
+    E = np.zeros((lay.nq, ma))
+    A = np.zeros((lay.nq, ma))
+    E[lay.delta, np.arange(ma)] = 1.0
+    gamma = lay.gamma.reshape(ma, r)
+    for k in range(ma):
+        E[gamma[k], k] = rho
+        A[gamma[k], k] = rho_dd
+    a0 = np.zeros(lay.nq)
+    a0[lay.rho] = rho_dd
+    q0 = body.initial_coordinates(lay, theta)
+    S = E.T @ (problem.mass @ A + problem.kdiag[:, None] * E)
+    b = E.T @ (problem.load_matrix(t) @ q0[lay.rho] - problem.mass @ a0)
+    return np.linalg.solve(S, b)
+
+
+def SolveStatic(mbs, simulationSettings=None, quasiStaticVelocities=False):
+    """Equilibrium of ``mbs`` at ``timeIntegration.startTime`` under the loads and the spin at that time.
+
+    The deformation is the steady state in the body frame (δ̇ = δ̈ = 0) of the frame's prescribed
+    motion θ(t₀), ω(t₀), ω̇(t₀): K δ = Φᵀ f(t₀) plus the spin terms. Like Exudyn's ``SolveStatic`` it
+    becomes the system's initial state: the body's ``initialModalCoordinates`` are set, so a following
+    ``SolveDynamic`` starts there (with consistent accelerations). ``quasiStaticVelocities`` also sets
+    δ̇(t₀) to the rate of the quasi-static solution (central difference of the loads), else δ̇(t₀) = 0.
+    Needs the reference point pinned and the rotation prescribed. Returns a one-record :class:`Result`.
+    """
+    settings = simulationSettings or SimulationSettings()
+    ti = settings.timeIntegration
+    ti.validate()
+    if mbs.body is None:
+        mbs.Assemble()
+    if not mbs.pinned or mbs.drive is None:
+        raise SettingsError("SolveStatic needs a PinnedReference and a PrescribedRotation: a free or freely "
+                            "turning body under loads has no static equilibrium")
+    t0 = float(ti.startTime)
+    problem = mbs.problem(None)
+    delta = _static_modal_coordinates(problem, t0)
+    if not np.all(np.isfinite(delta)):
+        raise SolverDivergenceError(f"static equilibrium is not finite at t={t0!r} (a load is not finite, or the "
+                                    f"spin reaches a critical speed)", step=0, time=t0)
+    delta_dot = np.zeros_like(delta)
+    if quasiStaticVelocities:
+        eps = 1e-6 * ti.stepSize
+        delta_dot = (_static_modal_coordinates(problem, t0 + eps)
+                     - _static_modal_coordinates(problem, t0 - eps)) / (2 * eps)
+        mbs._load_values_t = None               # the probes above must not stay cached
+    obj = mbs.objects[0]
+    obj.initialModalCoordinates, obj.initialModalVelocities = delta, delta_dot
+    result = Result(1, mbs.body, [sensor.node for sensor in mbs.sensors])
+    result.t[0] = t0
+    result.delta[0], result.delta_dot[0] = delta, delta_dot
+    result.active_modes[0] = True
+    q0, _ = problem.initial_coordinates(t0, delta, delta_dot)
+    result.constraint_residual[0] = float(np.max(np.abs(problem.constraints(t0, q0))))
+    result.completed = 1
+    result.info = {"static_residual": float(np.max(np.abs(_static_residual(problem, t0, q0, delta))))}
+    return result
+
+
+def _static_residual(problem, t, q, delta):
+    """Eᵀ-projected residual of the steady state (a check; ~round-off)."""
+    lay, body = problem.lay, problem.body
+    drive = problem.mbs.drive
+    w, dw = float(drive.angular_velocity(t)), float(drive.angular_acceleration(t))
+    rho_1, rho_2 = _frame_derivatives(body.spec, float(drive.angle(t)))
+    rho_dd = dw * rho_1 + w * w * rho_2
+    a = np.zeros(lay.nq)
+    a[lay.rho] = rho_dd
+    a[lay.gamma] = np.outer(delta, rho_dd).ravel()
+    r = problem.mass @ a + problem.kdiag * q - problem.load_matrix(t) @ q[lay.rho]
+    rho = q[lay.rho]
+    return r[lay.delta] + r[lay.gamma].reshape(lay.ma, body.r) @ rho
+
+
 def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume=None):
     """Integrate ``mbs`` with index-3 generalized-α. Returns a :class:`Result`.
 
