@@ -6,6 +6,7 @@ simulated as an FNCF body: pinned at its hub, held at rest until 0.2 s, spun up 
 normal to the paddle and against the rotation (SPEC §1). Node 430 is the probe.
 
 Run:  python scenarios/rotor_cyclic.py [--modes 50] [--t-end 1.0] [--dt 1e-4]
+                                  [--damping-ratio 0.02] [--initial-state static|rest]
 """
 import argparse
 
@@ -19,6 +20,8 @@ def main(argv=None):
     parser.add_argument("--modes", type=int, default=50)
     parser.add_argument("--t-end", type=float, default=1.0)
     parser.add_argument("--dt", type=float, default=1e-4)
+    parser.add_argument("--damping-ratio", type=float, default=0.02)
+    parser.add_argument("--initial-state", default="static", choices=["static", "rest"])
     args = parser.parse_args(argv)
 
     model = fx.rotor_modal_model(args.modes)                 # cached on disk after the first run
@@ -26,7 +29,8 @@ def main(argv=None):
     mesh = fx.rotor_mesh(geometry)
 
     mbs = fx.MainSystem()
-    body = mbs.AddObject(fx.ObjectFNCF(model, form="auto"))  # planar scene -> compact form
+    # planar scene -> compact form; modal damping ratio ζ on every mode (SPEC §12)
+    body = mbs.AddObject(fx.ObjectFNCF(model, form="auto", dampingRatio=args.damping_ratio))
     mbs.AddConstraint(fx.PinnedReference(body))
     mbs.AddConstraint(fx.PrescribedRotation(fx.RotorDrive(), body))
     for load in fx.rotor_cyclic_loads(mesh, geometry, F0=10.0, frequency=20.0):
@@ -39,6 +43,8 @@ def main(argv=None):
     settings.timeIntegration.numberOfSteps = int(round(args.t_end / args.dt))
     settings.timeIntegration.generalizedAlpha.spectralRadius = 0.9
 
+    if args.initial_state == "static":
+        fx.SolveStatic(mbs, settings)          # start from the equilibrium of the t = 0 loads
     result = fx.SolveDynamic(mbs, settings, progress=fx.print_progress)
     out = result.arrays()
     deflection = out["sensor_values"][:, probe]

@@ -7,7 +7,8 @@ step, are mapped onto the FE boundary nodes (force and moment conserved) and dri
 a variable modal basis. The coupling is one way: the rotor's deformation does not change the DEM
 geometry.
 
-Run:  python scenarios/rotor_drum.py [--modes 50] [--t-end 1.0] [--dt 1e-4] [--seed 0]
+Run:  python scenarios/rotor_drum.py [--modes 50] [--t-end 1.0] [--dt 1e-4]
+                                  [--damping-ratio 0.02] [--initial-state static|rest] [--seed 0]
 """
 import argparse
 
@@ -24,6 +25,8 @@ def main(argv=None):
     parser.add_argument("--modes", type=int, default=50)
     parser.add_argument("--t-end", type=float, default=1.0)
     parser.add_argument("--dt", type=float, default=1e-4)
+    parser.add_argument("--damping-ratio", type=float, default=0.02)
+    parser.add_argument("--initial-state", default="static", choices=["static", "rest"])
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
 
@@ -33,7 +36,7 @@ def main(argv=None):
     history = contact_history(dem, fx.rotor_mesh(), args.dt, args.t_end, progress=fx.print_progress)
 
     mbs = fx.MainSystem()
-    body = mbs.AddObject(fx.ObjectFNCF(model, form="auto"))
+    body = mbs.AddObject(fx.ObjectFNCF(model, form="auto", dampingRatio=args.damping_ratio))
     mbs.AddConstraint(fx.PinnedReference(body))
     mbs.AddConstraint(fx.PrescribedRotation(drive, body))
     mbs.AddLoad(fx.LoadBodyNodalTable(history.nodes, history.t, history.nodal_forces, body))
@@ -41,6 +44,8 @@ def main(argv=None):
     mbs.Assemble()
 
     settings = fx.time_step_settings(args.dt, args.t_end)
+    if args.initial_state == "static":
+        fx.SolveStatic(mbs, settings)          # start from the equilibrium of the t = 0 loads
     result = fx.SolveDynamic(mbs, settings, basis=VariableBasis(args.modes, threshold_rel=1e-3),
                              progress=fx.print_progress)
     out = result.arrays()

@@ -47,8 +47,9 @@ def cache_key(options, dt, levels):
     return hashlib.sha256(text.encode()).hexdigest()[:16], fields
 
 
-def probe_history(options, dt, model=None):
-    """(t, probe deflection (N, 2), wall s) of the case with the fixed basis at step dt."""
+def probe_history(options, dt, model=None, solver="fncf"):
+    """(t, probe deflection (N, 2), wall s) of the case with the fixed basis at step dt (``solver`` fncf, or
+    exudyn-ffrf: Exudyn's FFRF body with the same modal damping and the same static start)."""
     from fncf_exu.rotor.cases import rotor_cyclic_system
     from fncf_exu.rotor.model import rotor_modal_model
     from fncf_exu.system import SolveDynamic, SolveStatic, time_step_settings
@@ -59,6 +60,15 @@ def probe_history(options, dt, model=None):
     settings.timeIntegration.generalizedAlpha.spectralRadius = options.spectral_radius
     if options.initial_state == "static":
         SolveStatic(mbs, settings)
+    if solver == "exudyn-ffrf":
+        from fncf_exu.bridges.exudyn import run_exudyn_ffrf
+        from fncf_exu.rotor.mesher import PROBE_NODE
+        obj = mbs.objects[0]
+        out = run_exudyn_ffrf(model, mbs.drive_function, mbs.load_list, PROBE_NODE, dt, options.t_end,
+                              spectral_radius=options.spectral_radius, damping=obj.modal_damping(),
+                              initial_modal_coordinates=obj.initialModalCoordinates,
+                              initial_modal_velocities=obj.initialModalVelocities)
+        return out["t"], out["probe_deflection"], out["wall_time_s"]
     result = SolveDynamic(mbs, settings)
     a = result.arrays()
     return a["t"], a["sensor_values"][:, 0, :], result.info["wall_time_s"]
@@ -140,6 +150,8 @@ def _parser():
     p.add_argument("--drive", default="linear", choices=["linear", "smooth"])
     p.add_argument("--spectral-radius", type=float, default=0.9)
     p.add_argument("--compare", type=float, nargs="*", default=[], help="fixed-basis runs at these dt, against R")
+    p.add_argument("--solvers", nargs="+", default=["fncf"], choices=["fncf", "exudyn-ffrf"],
+                   help="the --compare runs: fncf and/or exudyn-ffrf (then also their gap at the same dt)")
     p.add_argument("--out", default="out/reference")
     p.add_argument("--force", action="store_true", help="recompute even if cached")
     return p
@@ -162,11 +174,16 @@ def main(argv=None):
           f" (relative RMS)")
     rows = []
     for dt in args.compare:
-        t, x, wall = probe_history(options, dt)
-        err = error_against(ref, t, x)
-        rows.append({"dt": dt, "error": err, "wall_s": wall})
-        print(f"  fixed {args.modes} modes, dt {dt:g}: error against R {err:.3e} ({100 * err:.3f} %), "
-              f"stepping {wall:.2f} s")
+        runs = {}
+        for solver in args.solvers:
+            t, x, wall = probe_history(options, dt, solver=solver)
+            runs[solver] = x
+            err = error_against(ref, t, x)
+            rows.append({"solver": solver, "dt": dt, "error": err, "wall_s": wall})
+            print(f"  {solver} fixed {args.modes} modes, dt {dt:g}: error against R {err:.3e} ({100 * err:.3f} %), "
+                  f"stepping {wall:.2f} s")
+        if len(runs) == 2:
+            print(f"  fncf vs exudyn-ffrf at dt {dt:g}: {relative_rms(runs['fncf'], runs['exudyn-ffrf']):.3e}")
     return ref, rows
 
 
