@@ -275,3 +275,18 @@ def test_fncf_matches_exudyn_ffrf_with_damping_and_the_gap_shrinks_with_dt(rotor
         gaps[dt] = relative_rms(ours, ref["probe_deflection"])
     assert gaps[1e-4] < 5e-3
     assert gaps[1e-4] < 0.5 * gaps[2e-4]               # second order: about a quarter
+
+
+def test_quasi_static_velocities_start_a_ramped_load_without_ringing(rotor10):
+    direction = np.array([np.cos(3 * np.pi / 4), np.sin(3 * np.pi / 4)])
+    load = NodalLoad(np.array([PROBE_NODE]), np.ones(1), direction, lambda t: 10.0 + 2000.0 * t)
+    deviation = {}
+    for rate in (False, True):
+        mbs = rotor_cyclic_system(rotor10, "compact", drive=AT_REST, loads=[load])
+        settings = fs.time_step_settings(2e-5, 0.01)
+        fs.SolveStatic(mbs, settings, quasiStaticVelocities=rate)
+        result = fs.SolveDynamic(mbs, settings)
+        quasi_static = np.array([_modal_load(rotor10, [load], t) for t in result.t]) / rotor10.omega ** 2
+        deviation[rate] = np.abs(result.delta - quasi_static).max() / np.abs(quasi_static).max()
+    assert deviation[False] > 1e-2                      # δ̇(0) = 0 under a ramp: free vibration of ~ḟ/(ω f)
+    assert deviation[True] < 1e-2 * deviation[False]
