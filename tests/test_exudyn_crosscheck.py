@@ -15,7 +15,7 @@ T_END = 0.4          # rest, spin-up and 0.1 s at 100 rpm; the full 1 s run is i
 def test_fncf_matches_exudyn_ffrf(rotor50, n_modes):
     """Same kinematics x = A(X + Φ q): the two formulations differ only in their discretisation."""
     model = rotor50.truncated(n_modes)
-    mbs = rotor_cyclic_system(model, "compact")
+    mbs = rotor_cyclic_system(model, "compact", damping_ratio=0.0)      # the undamped run from rest
     ours = fs.SolveDynamic(mbs, fs.time_step_settings(1e-4, T_END)).arrays()
     ref = run_exudyn_ffrf(model, mbs.drive_function, mbs.load_list, PROBE_NODE, 1e-4, T_END)
     assert np.allclose(ours["t"], ref["t"], rtol=0, atol=1e-12)
@@ -26,7 +26,7 @@ def test_fncf_matches_exudyn_ffrf(rotor50, n_modes):
 @pytest.mark.parametrize("form", ["compact", "planar"])
 def test_fncf_matches_the_same_body_solved_by_exudyn(rotor50, form):
     model = rotor50.truncated(12)
-    mbs = rotor_cyclic_system(model, form)
+    mbs = rotor_cyclic_system(model, form, damping_ratio=0.0)
     settings = fs.time_step_settings(1e-4, 0.32)
     ours = fs.SolveDynamic(mbs, settings).arrays()
     exu = run_exudyn_fncf(mbs, settings)

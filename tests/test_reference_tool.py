@@ -44,3 +44,32 @@ def test_cache_key_names_every_option_that_shapes_the_run(tool):
 def test_no_reference_for_the_drum(tool):
     with pytest.raises(SettingsError, match="DEM step"):
         tool.cache_key(tool._options(scenario="rotor-drum"), 1e-4, (8, 16))
+
+
+def test_damped_static_start_is_within_1_percent_of_the_converged_solution(tool, tmp_path):
+    """Short variant of the acceptance figure: 10 modes through the spin-up (rest, ramp, 50 ms at 100 rpm)."""
+    options = tool._options(modes=10, t_end=0.35)
+    ref = tool.converged_reference(options, 1e-4, (4, 8), tmp_path)
+    t, x, _ = tool.probe_history(options, 1e-4)
+    assert tool.error_against(ref, t, x) < 1e-2
+    rest = tool._options(modes=10, t_end=0.35, initial_state="rest")
+    ref_rest = tool.converged_reference(rest, 1e-4, (4, 8), tmp_path)
+    t, x_rest, _ = tool.probe_history(rest, 1e-4)
+    assert tool.error_against(ref_rest, t, x_rest) > 5 * tool.error_against(ref, t, x)   # the start-up ringing
+
+
+@pytest.mark.slow
+def test_acceptance_rotor_cyclic_50_modes_1s(tool, tmp_path):
+    """Damped rotor-cyclic (ζ 0.02, static start), 50 modes, 1 s: fixed basis at dt 1e-4 within 1 % of the
+    converged solution; fncf against Exudyn's FFRF body with the same D within 0.5 %, the gap shrinking."""
+    options = tool._options(modes=50, t_end=1.0)
+    ref = tool.converged_reference(options, 1e-4, (8, 16), tmp_path)
+    gaps = {}
+    for dt in (2e-4, 1e-4):
+        t, ours, _ = tool.probe_history(options, dt)
+        _, ffrf, _ = tool.probe_history(options, dt, solver="exudyn-ffrf")
+        gaps[dt] = tool.relative_rms(ours, ffrf)
+        if dt == 1e-4:
+            assert tool.error_against(ref, t, ours) < 1e-2
+            assert tool.error_against(ref, t, ffrf) < 1e-2
+    assert gaps[1e-4] < 5e-3 and gaps[1e-4] < 0.5 * gaps[2e-4]
