@@ -68,7 +68,7 @@ def test_modal_damping_vector_and_bad_values():
         modal_damping(omega, -0.1)
     with pytest.raises(SettingsError, match="one per mode"):
         modal_damping(omega, [0.1, 0.1, 0.1])
-    with pytest.raises(SettingsError, match="stiffnessProportionalDamping.*nan"):
+    with pytest.raises(SettingsError, match="beta.*nan"):
         modal_damping(omega, 0.0, 0.0, float("nan"))
 
 
@@ -87,8 +87,7 @@ def test_rayleigh_damping_ratios_per_mode(rotor10):
     alpha, beta = 40.0, 1e-5
     model = rotor10.truncated(6)
     delta0 = 1e-5 * np.ones(6)                      # at rest the modal coordinates are uncoupled
-    t, delta = free_decay(model, delta0, 5e-6, 0.02, massProportionalDamping=alpha,
-                          stiffnessProportionalDamping=beta)
+    t, delta = free_decay(model, delta0, 5e-6, 0.02, rayleighDamping=(alpha, beta))
     expected = alpha / (2 * model.omega) + beta * model.omega / 2
     assert np.ptp(expected) > 0.5 * expected.min()   # the modes really have different ratios
     for k in range(6):
@@ -103,7 +102,7 @@ def test_exudyn_bodies_decay_like_fncf(rotor10):
     delta0 = np.array([1e-4, -5e-5, 5e-5])
     mbs = fs.MainSystem()
     mbs.AddObject(fs.ObjectFNCF(model, "compact", initialModalCoordinates=delta0, dampingRatio=[0.02, 0.05, 0.01],
-                                stiffnessProportionalDamping=1e-6))
+                                rayleighDamping=(0.0, 1e-6)))
     mbs.AddConstraint(fs.PinnedReference())
     mbs.AddConstraint(fs.PrescribedRotation(AT_REST))
     mbs.AddSensor(fs.SensorNodeDeflection(PROBE_NODE))

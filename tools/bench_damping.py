@@ -46,8 +46,7 @@ def main(argv=None):
               f"{100 * (decrement / expected - 1):+.3f} %")
     m6 = model.truncated(6)
     ratios = args.alpha / (2 * m6.omega) + args.beta * m6.omega / 2
-    t, delta = h.free_decay(m6, 1e-5 * np.ones(6), 5e-6, 0.02, massProportionalDamping=args.alpha,
-                            stiffnessProportionalDamping=args.beta)
+    t, delta = h.free_decay(m6, 1e-5 * np.ones(6), 5e-6, 0.02, rayleighDamping=(args.alpha, args.beta))
     print(f"2. Rayleigh alpha {args.alpha}, beta {args.beta}, dt 5e-6:")
     for k in range(6):
         measured = h.damping_ratio_from_peaks(t, delta[:, k])[0]

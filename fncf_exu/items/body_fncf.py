@@ -71,10 +71,10 @@ FORM_SPECS = {
 }
 
 
-def modal_damping(omega, dampingRatio=0.0, massProportionalDamping=0.0, stiffnessProportionalDamping=0.0):
+def modal_damping(omega, dampingRatio=0.0, alpha=0.0, beta=0.0):
     """d_k of D = diag(d) on the modal coordinates: 2 ζ_k ω_k + α + β ω_k² (SPEC §12).
 
-    ``dampingRatio`` ζ is one value or one per mode; (α, β) is Rayleigh damping on the deformation
+    ``dampingRatio`` ζ is one value or one per mode; (``alpha``, ``beta``) is Rayleigh damping on the deformation
     only (mass-normalised modes: α·I + β·Ω², as Exudyn's FFRF interface builds it). The sum of both
     is allowed, as in Exudyn.
 
@@ -89,11 +89,11 @@ def modal_damping(omega, dampingRatio=0.0, massProportionalDamping=0.0, stiffnes
     if np.any(bad):
         raise SettingsError(f"dampingRatio must be finite and >= 0, got {zeta[bad].ravel()[0]!r}"
                             + (f" (mode {int(np.flatnonzero(bad)[0])})" if zeta.ndim else ""))
-    for name, value in (("massProportionalDamping", massProportionalDamping),
-                        ("stiffnessProportionalDamping", stiffnessProportionalDamping)):
+    for name, value in (("rayleighDamping alpha (mass-proportional)", alpha),
+                        ("rayleighDamping beta (stiffness-proportional)", beta)):
         if not (np.isscalar(value) and np.isfinite(value) and value >= 0):
             raise SettingsError(f"{name} must be a finite number >= 0, got {value!r}")
-    return 2.0 * zeta * omega + float(massProportionalDamping) + float(stiffnessProportionalDamping) * omega ** 2
+    return 2.0 * zeta * omega + float(alpha) + float(beta) * omega ** 2
 
 
 def resolve_form(form, planar_scene=True):

@@ -11,9 +11,8 @@ DEFAULT_DAMPING_RATIO = 0.02
 
 
 def _damped_body(model, form, damping_ratio, rayleigh):
-    alpha, beta = (0.0, 0.0) if rayleigh is None else rayleigh
-    return fs.ObjectFNCF(model, form, dampingRatio=damping_ratio, massProportionalDamping=alpha,
-                         stiffnessProportionalDamping=beta)
+    return fs.ObjectFNCF(model, form, dampingRatio=damping_ratio,
+                         rayleighDamping=(0.0, 0.0) if rayleigh is None else tuple(rayleigh))
 
 
 def rotor_cyclic_system(model, form="auto", geometry=None, drive=None, loads=None, probe_node=PROBE_NODE,

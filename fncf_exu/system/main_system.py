@@ -80,21 +80,22 @@ class ObjectFNCF:
     """An FNCF flexible body of ``model`` in ``form`` (auto | 3d | planar | compact).
 
     Structural damping D δ̇ on the modal coordinates (SPEC §12): ``dampingRatio`` ζ (one value or one per
-    mode) gives 2 ζ_k ω_k; Rayleigh ``massProportionalDamping`` α and ``stiffnessProportionalDamping`` β give
-    α + β ω_k² (on the deformation only, as Exudyn's FFRF interface). Default: undamped.
+    mode) gives 2 ζ_k ω_k; Rayleigh ``rayleighDamping`` = (α, β) gives α + β ω_k² (mass- and stiffness-
+    proportional on the deformation only, as Exudyn's FFRF interface). Default: undamped.
     """
     model: object
     form: str = "auto"
     initialModalCoordinates: np.ndarray = None      # δ(0), all modes
     initialModalVelocities: np.ndarray = None       # δ̇(0)
     dampingRatio: object = 0.0
-    massProportionalDamping: float = 0.0
-    stiffnessProportionalDamping: float = 0.0
+    rayleighDamping: tuple = (0.0, 0.0)
 
     def modal_damping(self):
         """d_k (m,) of D = diag(d) on q_δ."""
-        return modal_damping(self.model.omega, self.dampingRatio, self.massProportionalDamping,
-                             self.stiffnessProportionalDamping)
+        rayleigh = tuple(self.rayleighDamping)
+        if len(rayleigh) != 2:
+            raise SettingsError(f"rayleighDamping takes (alpha, beta), got {self.rayleighDamping!r}")
+        return modal_damping(self.model.omega, self.dampingRatio, *rayleigh)
 
 
 @dataclass(eq=False)
