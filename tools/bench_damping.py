@@ -67,7 +67,8 @@ def main(argv=None):
         result = fs.SolveDynamic(mbs, settings)
         drift = np.abs(result.delta[:result.completed] - static).max() / np.abs(static).max()
         first = np.abs(result.delta[0] - static).max() / np.abs(static).max()
-        print(f"   constant 10 N at the probe, zeta {zeta}: first step {first:.1e}, largest drift over 0.1 s {drift:.1e}")
+        print(f"   constant 10 N at the probe, zeta {zeta}: first step {first:.1e}, "
+              f"largest drift over 0.1 s {drift:.1e}")
     return out
 
 

@@ -74,7 +74,8 @@ class RunOptions:
         if not (np.isfinite(self.scene_rate) and self.scene_rate > 0):
             raise SettingsError(f"scene_rate must be finite and > 0, got {self.scene_rate!r}")
         if self.initial_state not in INITIAL_STATES:
-            raise SettingsError(f"unknown initial state {self.initial_state!r}; choose one of {', '.join(INITIAL_STATES)}")
+            raise SettingsError(f"unknown initial state {self.initial_state!r}; choose one of "
+                                f"{', '.join(INITIAL_STATES)}")
         if self.rayleigh is not None and len(self.rayleigh) != 2:
             raise SettingsError(f"rayleigh takes two values (alpha, beta), got {self.rayleigh!r}")
         from fncf_exu.items.body_fncf import modal_damping

@@ -16,7 +16,7 @@ CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE =
 
 @njit(cache=True)
 def _residual(q, v, a, lam, mass, kdiag, ddiag, P, theta, d, r, L, ma, pairs, n_pin, has_drive, beta_p, out):
-    """out[:nq] = −(M a + K q + D v − P ρ + C_qᵀ λ), out[nq:] = −β' c(q); D = diag(ddiag) (modal damping on q_δ)."""
+    """out[:nq] = −(M a + K q + D v − P ρ + C_qᵀ λ), out[nq:] = −β' c(q); D = diag(ddiag), modal damping on q_δ."""
     nq = q.size
     n_orth = pairs.shape[0]
     rho0 = d
@@ -190,7 +190,8 @@ DONE, SELECT = 10, 11
 
 
 @njit(cache=True)
-def integrate(q, v, a, acc, lam, mass, kdiag, ddiag, load_patterns, load_table, theta_table, t_table, Jinv, pairs, px, py,
+def integrate(q, v, a, acc, lam, mass, kdiag, ddiag, load_patterns, load_table, theta_table, t_table, Jinv, pairs, px,
+              py,
               ints, floats, selection, active, omega, phi_max, dwell_until, modal_patterns, mass_gamma_frame,
               rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, i0, i1):
     """Steps i0..i1-1 of a run with tabulated loads and drive angles, recording as it goes.

@@ -363,7 +363,8 @@ class AssembledProblem:
         if kd is None:
             spec = self.body.spec
             kd = self._kernel_data = SimpleNamespace(
-                mass=np.ascontiguousarray(self.mass), kdiag=self.kdiag, ddiag=self.damping_diag, d=spec.d, r=spec.r, L=spec.column_length,
+                mass=np.ascontiguousarray(self.mass), kdiag=self.kdiag, ddiag=self.damping_diag, d=spec.d, r=spec.r,
+                L=spec.column_length,
                 ma=self.lay.ma, pairs=np.array(spec.orthonormal_pairs, dtype=np.int64), n_pin=self.n_pin,
                 has_drive=bool(self.n_drive), px=self._px.astype(np.int64), py=self._py.astype(np.int64),
                 n_rigid=self.n_rigid)
@@ -528,7 +529,7 @@ def _static_modal_coordinates(problem, t):
     """δ of the steady state in the body frame at time t: δ̇ = δ̈ = 0, the frame at θ(t) turning at
     ω(t), ω̇(t). With γ = δ ρ the equations projected on the deformation (virtual δδ_k with δγ_k = ρ δδ_k,
     which the bilinear multipliers do no work on) are linear in δ:
-    Eᵀ (M (a₀ + A δ) + K E δ − P(t) ρ) = 0, E = ∂q/∂δ, A = ∂q̈/∂δ (damping does no work: δ̇ = 0)."""
+    Eᵀ (M (a₀ + A δ) + K E δ − P(t) ρ) = 0, E = ∂q/∂δ, A = ∂q̈/∂δ (no damping force: δ̇ = 0)."""
     mbs, body, lay = problem.mbs, problem.body, problem.lay
     drive = mbs.drive
     theta, w, dw = (float(drive.angle(t)), float(drive.angular_velocity(t)),
@@ -801,7 +802,8 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
             q, v, a, acc, lam, kd.mass, kd.kdiag, kd.ddiag, problem.load_patterns, tables.loads, tables.theta, times,
-            Jinv, kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, body.phi_max, dwell,
+            Jinv, kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, body.phi_max,
+            dwell,
             problem.modal_patterns, body.mass_gamma_frame, result.delta, result.delta_dot, result.active_modes,
             result.constraint_residual, result.selection_energy, i, stop)
         solver.stats.newton_iterations += iterations
