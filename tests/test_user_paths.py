@@ -58,7 +58,7 @@ def test_variable_basis_reference_uses_the_runs_spectral_radius(tmp_path):
     from fncf_exu.app.run import relative_rms
     out = tmp_path / "v"
     assert main(["run", "rotor-cyclic", "--basis", "variable", "--modes", "10", "--t-end", "0.05",
-                 "--spectral-radius", "0.5", "--no-rerun", "--out", str(out), "--quiet"]) == 0
+                 "--spectral-radius", "0.5", "--damping-ratio", "0", "--initial-state", "rest", "--no-rerun", "--out", str(out), "--quiet"]) == 0
     reference = np.load(out / "reference.npz")["probe_deflection"]
     model = rotor_modal_model(10)
     direct = {}

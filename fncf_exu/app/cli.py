@@ -58,6 +58,14 @@ def _parser():
     run.add_argument("--t-end", type=float, default=1.0, help="end time [s]")
     run.add_argument("--spectral-radius", type=float, default=0.9,
                      help="generalized-α spectral radius ρ∞ at infinite frequency [1]")
+    run.add_argument("--damping-ratio", type=float, default=None, metavar="Z",
+                     help="modal damping ratio ζ of every mode [1] (default 0.02; 0 if --rayleigh is given)")
+    run.add_argument("--rayleigh", type=float, nargs=2, default=None, metavar=("A", "B"),
+                     help="Rayleigh damping α [1/s] + β [s]·ω_k² on the modal coordinates")
+    run.add_argument("--initial-state", default="static", choices=["static", "rest"],
+                     help="static: equilibrium of the t = 0 loads (SolveStatic); rest: undeformed")
+    run.add_argument("--drive", default="linear", choices=["linear", "smooth"],
+                     help="ω ramp 0.2–0.3 s: linear (the paper's), or smooth (C², 10τ³−15τ⁴+6τ⁵)")
     run.add_argument("--out", default=None, help="output folder (default: out/SCENARIO)")
     run.add_argument("--quiet", action="store_true", help="no progress line")
 
@@ -126,7 +134,9 @@ def _run(args, given):
                          reference=not args.no_reference, rerun=not args.no_rerun,
                          exaggeration=args.exaggeration, dem_dt=args.dem_dt, seed=args.seed,
                          scene_rate=args.scene_rate, checkpoint_every=args.checkpoint_every,
-                         progress=not args.quiet, material=args.material)
+                         progress=not args.quiet, material=args.material, damping_ratio=args.damping_ratio,
+                         rayleigh=None if args.rayleigh is None else tuple(args.rayleigh),
+                         initial_state=args.initial_state, drive=args.drive)
     fields = {_RENAMED.get(d, d) for d in given} - _NOT_OPTIONS
     if args.resume:
         ignored = sorted(fields - {"progress"})

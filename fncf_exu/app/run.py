@@ -38,6 +38,9 @@ def parse_material(spec):
     return Material(*values)
 
 
+INITIAL_STATES = ("static", "rest")
+
+
 def _variable(o):
     return o.basis == "variable"
 
@@ -99,6 +102,22 @@ class RunOptions:
     checkpoint_every: float = 0.0   # seconds of simulated time; checkpoints go to DIR/checkpoint.npz
     progress: bool = True
     material: str = "polyamide"     # a MATERIALS name or "E,nu,rho,thickness" (SI)
+    damping_ratio: float = None     # modal ζ; None: DEFAULT_DAMPING_RATIO, or 0 when rayleigh is given
+    rayleigh: tuple = None          # (α, β): α + β ω_k² on the modal coordinates
+    initial_state: str = "static"   # static: equilibrium of the t = 0 loads (SolveStatic); rest: δ = 0
+    drive: str = "linear"           # ω ramp profile: linear or smooth (C²)
+
+    def damping(self):
+        """(ζ, (α, β) or None) of the run."""
+        from fncf_exu.rotor.cases import DEFAULT_DAMPING_RATIO
+        zeta = self.damping_ratio
+        if zeta is None:
+            zeta = DEFAULT_DAMPING_RATIO if self.rayleigh is None else 0.0
+        return zeta, None if self.rayleigh is None else tuple(float(x) for x in self.rayleigh)
+
+    def make_drive(self):
+        from fncf_exu.rotor.drive import RotorDrive
+        return RotorDrive(profile=self.drive)
 
     def validate(self):
         if self.scenario not in SCENARIOS:
@@ -122,6 +141,15 @@ class RunOptions:
         if inert:
             raise SettingsError(inert_message(inert))
         parse_material(self.material)
+        if self.initial_state not in INITIAL_STATES:
+            raise SettingsError(f"unknown initial state {self.initial_state!r}; choose one of "
+                                f"{', '.join(INITIAL_STATES)}")
+        if self.rayleigh is not None and len(self.rayleigh) != 2:
+            raise SettingsError(f"rayleigh takes two values (alpha, beta), got {self.rayleigh!r}")
+        from fncf_exu.items.body_fncf import modal_damping
+        zeta, rayleigh = self.damping()
+        modal_damping(np.ones(1), zeta, *(rayleigh or (0.0, 0.0)))
+        self.make_drive()
         self.make_basis()
 
     def make_basis(self):
@@ -215,12 +243,20 @@ def simulation_settings(options, checkpoint_file=None):
     return settings
 
 
-def make_system(options, model, history=None):
-    """The mbs of a run's scenario, built from its options (and, for rotor-drum, its contact history)."""
+def make_system(options, model, history=None, settings=None):
+    """The mbs of a run's scenario, built from its options (and, for rotor-drum, its contact history),
+    started from the static equilibrium of its t = 0 loads when ``initial_state`` is static."""
     from fncf_exu.rotor.cases import rotor_cyclic_system, rotor_drum_system
+    from fncf_exu.system import SolveStatic
+    zeta, rayleigh = options.damping()
+    body = dict(drive=options.make_drive(), damping_ratio=zeta, rayleigh=rayleigh)
     if options.scenario == "rotor-drum":
-        return rotor_drum_system(model, history, options.form)
-    return rotor_cyclic_system(model, options.form)
+        mbs = rotor_drum_system(model, history, options.form, **body)
+    else:
+        mbs = rotor_cyclic_system(model, options.form, **body)
+    if options.initial_state == "static":
+        SolveStatic(mbs, settings if settings is not None else simulation_settings(options))
+    return mbs
 
 
 # units of the summary's numbers ("1": dimensionless); names with a unit suffix say it themselves
@@ -234,6 +270,7 @@ SUMMARY_UNITS = {
     "mean_active_modes": "1", "mean_contacts": "1", "spectral_radius": "1", "hysteresis": "1",
     "dwell_periods": "periods of each mode", "scene_exaggeration": "1 (deformation scale in the scene)",
     "material": "E [Pa], nu [1], rho [kg/m^3], thickness [m]",
+    "damping_ratio": "1 (modal ζ)", "rayleigh": "α [1/s], β [s]",
 }
 
 
@@ -270,7 +307,7 @@ def run(options, out_dir=None, resume=False):
     history = scene = dem_times = None
     if options.scenario == "rotor-drum":
         history, scene, dem_times = _drum_inputs(options, out_dir, resume, progress)
-    mbs = make_system(options, model, history)
+    mbs = make_system(options, model, history, settings)
     form = mbs.form if options.solver != "exudyn-ffrf" else "ffrf"
     error = None
     delta = angles = None
@@ -332,6 +369,8 @@ def run(options, out_dir=None, resume=False):
         "probe_deflection_max_m": float(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1)))
         if arrays["t"].size else 0.0,
         "spectral_radius": options.spectral_radius,
+        "damping_ratio": options.damping()[0], "rayleigh": options.damping()[1],
+        "initial_state": options.initial_state, "drive": options.drive,
         **basis_info,
         **({"threshold_abs_j": options.threshold_abs, "threshold_rel": options.make_basis().threshold_rel,
             "energy": options.energy, "reactivation": options.reactivation, "hysteresis": options.hysteresis,

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fncf_exu.errors import SettingsError
-from fncf_exu.items.body_fncf import FNCFBody, resolve_form
+from fncf_exu.items.body_fncf import FNCFBody, modal_damping, resolve_form
 
 
 @dataclass(eq=False)
@@ -39,21 +39,12 @@ class ObjectFNCF:
     def resolve(self, planar_scene):
         self.body = FNCFBody(self.model, resolve_form(self.form, planar_scene))
         self.spec, self.dim = self.body.spec, self.body.d
-        self.modal_damping = self._modal_damping()
         return self
 
-    def _modal_damping(self):
-        m, omega = self.body.m, self.body.omega
-        zeta = np.broadcast_to(np.asarray(self.dampingRatio, dtype=float), (m,)) \
-            if np.ndim(self.dampingRatio) == 0 else np.asarray(self.dampingRatio, dtype=float)
-        if zeta.shape != (m,):
-            raise SettingsError(f"dampingRatio must be one value or {m} values (one per mode), got {zeta.shape[0]}")
-        if not np.all(np.isfinite(zeta)) or np.any(zeta < 0):
-            raise SettingsError(f"dampingRatio must be finite and >= 0, got {self.dampingRatio!r}")
-        alpha, beta = (float(x) for x in self.rayleighDamping)
-        if not (np.isfinite(alpha) and np.isfinite(beta) and alpha >= 0 and beta >= 0):
-            raise SettingsError(f"rayleighDamping (alpha, beta) must be finite and >= 0, got {self.rayleighDamping!r}")
-        return 2 * zeta * omega + alpha + beta * omega ** 2
+    def modal_damping(self):
+        """d_k of D = diag(d) on the modal coordinates (all modes)."""
+        alpha, beta = self.rayleighDamping
+        return modal_damping(self.model.omega, self.dampingRatio, alpha, beta)
 
     @property
     def n_coordinates(self):
@@ -68,8 +59,9 @@ class ObjectFNCF:
         asm.add_mass(idx, body.mass_full)
         delta = idx[lay.delta]
         asm.add_stiffness(delta, delta, np.diag(body.omega2))
-        if np.any(self.modal_damping):
-            asm.add_damping(delta, delta, np.diag(self.modal_damping))
+        d = self.modal_damping()
+        if np.any(d):
+            asm.add_damping(delta, delta, np.diag(d))
         spec, L = body.spec, body.spec.column_length
         rows = asm.new_rows(lay.nc, self)
         rho = idx[lay.rho]
