@@ -233,3 +233,37 @@ def test_adding_an_item_after_a_solve_invalidates_the_cached_problem():
     fs.SolveDynamic(mbs, settings(1e-3, 0.1))
     y = mbs.GetSensorStoredData(mbs.sensors[s])[-1, 2]
     assert y == pytest.approx(-0.5 * 9.81 * 0.1 ** 2, rel=1e-9)
+
+
+# ---- the command line and the scenario scripts ----------------------------------------------------------------
+def test_cli_runs_both_solvers_and_writes_every_output(tmp_path):
+    import json
+    from fncf_exu.app.cli import main
+    for solver in ("fncf", "exudyn-ffrf"):
+        out = tmp_path / solver
+        assert main(["run", "pendulum-flexible", "--solver", solver, "--t-end", "0.05", "--out", str(out),
+                     "--quiet"]) == 0
+        for name in ("result.npz", "summary.json", "deflection.png", "recording.rrd"):
+            assert (out / name).exists(), name
+    a, b = (np.load(tmp_path / s / "result.npz") for s in ("fncf", "exudyn-ffrf"))
+    assert set(a.files) == set(b.files) and "sensor_tip_deflection" in a.files
+    assert rel_rms(a["sensor_tip_deflection"], b["sensor_tip_deflection"]) <= 1e-3
+    assert rel_rms(a["sensor_hinge_reaction"], b["sensor_hinge_reaction"]) <= 1e-2    # same sign convention
+    summary = json.loads((tmp_path / "fncf" / "summary.json").read_text())
+    assert summary["scenario"] == "pendulum-flexible" and summary["max_constraint_residual"] <= 1e-10
+
+
+def test_cli_rejects_rotor_options_on_multibody_scenarios(tmp_path, capsys):
+    from fncf_exu.app.cli import main
+    assert main(["run", "slider-crank-flexible", "--modes", "5", "--out", str(tmp_path)]) == 2
+    assert "--modes" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("script", ["pendulum_flexible.py", "slider_crank_flexible.py"])
+def test_scenario_scripts_run_and_report_physics(script, capsys):
+    import runpy
+    from pathlib import Path
+    module = runpy.run_path(str(Path(__file__).parents[1] / "scenarios" / script))
+    mbs, result = module["main"](["--t-end", "0.1"])
+    assert np.nanmax(result.constraint_residual) <= 1e-10
+    assert "max constraint residual" in capsys.readouterr().out

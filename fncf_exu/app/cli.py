@@ -18,7 +18,7 @@ def _parser():
 
     run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png",
                          formatter_class=fmt, allow_abbrev=False)
-    run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum"])
+    run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum", "pendulum-flexible", "slider-crank-flexible"])
     run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"],
                      help="this package's solver, the FNCF body inside Exudyn, or Exudyn's FFRF body")
     run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"],
@@ -126,6 +126,10 @@ _RENAMED = {"no_reference": "reference", "no_rerun": "rerun", "quiet": "progress
 def _run(args, given):
     from fncf_exu.app.run import RunOptions, flag, inert_message, inert_options, run
     args.out = args.out or f"out/{args.scenario}"
+    from fncf_exu.app.multibody_run import SCENARIO_DEFAULTS
+    for name, value in SCENARIO_DEFAULTS.get(args.scenario, {}).items():
+        if name not in given:
+            setattr(args, name, value)
     options = RunOptions(scenario=args.scenario, solver=args.solver, form=args.form, modes=args.modes,
                          basis=args.basis, dt=args.dt, t_end=args.t_end,
                          spectral_radius=args.spectral_radius, threshold_abs=args.threshold_abs,

@@ -170,3 +170,29 @@ def count_entities(path, prefix):
     from rerun.chunk import RrdReader
     return sum(chunk.num_rows for chunk in RrdReader(str(path)).stream().to_chunks()
                if str(chunk.entity_path).lstrip("/").startswith(prefix))
+
+
+def write_multibody_recording(path, t, series, outlines=None, scene_rate=60.0, application_id="fncf-exu",
+                              recording_id=None):
+    """A multibody run's recording: every sensor component as a time series (``series``: name -> (N,) or
+    (N, k)) and, when given, the deformed bodies' outlines (``outlines``: name -> (N, n_points, 2) world
+    positions with a list of loop lengths) at ``scene_rate``. Returns the seconds spent."""
+    import rerun as rr
+
+    start = time.perf_counter()
+    t = np.asarray(t, dtype=float)
+    rec = rr.RecordingStream(application_id, recording_id=recording_id)
+    rec.save(str(path))
+    index = [rr.TimeColumn(TIMELINE, duration=t)]
+    for name, values in series.items():
+        values = np.asarray(values, dtype=float).reshape(t.size, -1)
+        for k in range(values.shape[1]):
+            entity = f"sensors/{name}" + (f"/{'xyz'[k] if values.shape[1] <= 3 else k}" if values.shape[1] > 1 else "")
+            rec.send_columns(entity, indexes=index, columns=rr.Scalars.columns(scalars=values[:, k]))
+    for name, (points, loop_lengths) in (outlines or {}).items():
+        splits = np.cumsum(loop_lengths)[:-1]
+        for i in _frame_indices(t, scene_rate):
+            rec.set_time(TIMELINE, duration=float(t[i]))
+            rec.log(f"scene/{name}", rr.LineStrips2D(np.split(points[i], splits), radii=0.0004))
+    rec.flush()
+    return time.perf_counter() - start

@@ -11,7 +11,8 @@ from fncf_exu.solvers.basis import DEFAULT_DWELL_PERIODS, DEFAULT_HYSTERESIS, DE
 from fncf_exu.errors import LoadError, MaterialError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
-SCENARIOS = ("rotor-cyclic", "rotor-drum")
+ROTOR_SCENARIOS = ("rotor-cyclic", "rotor-drum")
+SCENARIOS = ROTOR_SCENARIOS + ("pendulum-flexible", "slider-crank-flexible")
 # Named materials (plane stress, SI: E [Pa], nu, rho [kg/m³], thickness [m]); polyamide is SPEC §1's rotor.
 MATERIALS = {"polyamide": (2.5e9, 0.39, 1140.0, 0.020), "steel": (210e9, 0.30, 7850.0, 0.020),
              "aluminium": (70e9, 0.33, 2700.0, 0.020)}
@@ -45,6 +46,10 @@ def _variable(o):
     return o.basis == "variable"
 
 
+def _rotor(o):
+    return o.scenario in ROTOR_SCENARIOS
+
+
 def _drum(o):
     return o.scenario == "rotor-drum"
 
@@ -67,7 +72,12 @@ APPLIES = {
     "seed": (_drum, "rotor-drum"),
     "exaggeration": (_draws_scene, "runs that draw a scene (a recording, or rotor-drum's scene.png)"),
     "scene_rate": (_draws_scene, "runs that draw a scene (a recording, or rotor-drum's scene.png)"),
-    "checkpoint_every": (lambda o: o.solver == "fncf", "--solver fncf"),
+    "checkpoint_every": (lambda o: o.solver == "fncf" and _rotor(o), "--solver fncf on the rotor scenarios"),
+    "modes": (_rotor, "the rotor scenarios (the multibody ones fix their modes, SPEC §11)"),
+    "basis": (_rotor, "the rotor scenarios"),
+    "material": (_rotor, "the rotor scenarios"),
+    "initial_state": (_rotor, "the rotor scenarios"),
+    "drive": (_rotor, "the rotor scenarios"),
 }
 FLAGS = {"reference": "--no-reference", "rerun": "--no-rerun", "progress": "--quiet"}
 
@@ -275,6 +285,16 @@ SUMMARY_UNITS = {
 
 
 def run(options, out_dir=None, resume=False):
+    if options.scenario not in ROTOR_SCENARIOS:
+        options.validate()
+        if resume:
+            raise SettingsError(f"--resume applies to the rotor scenarios, not {options.scenario}")
+        from fncf_exu.app.multibody_run import run_multibody
+        return run_multibody(options, out_dir)
+    return _run_rotor(options, out_dir, resume)
+
+
+def _run_rotor(options, out_dir=None, resume=False):
     """Run one case; returns (arrays, summary). Writes outputs when ``out_dir`` is given.
 
     A solver failure still writes the steps completed before it, then re-raises. ``resume`` continues

@@ -195,3 +195,18 @@ class SensorBody(_Sensor):
         if d == 2:
             return W[:, 1, 0][:, None]
         return np.column_stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]])
+
+
+@dataclass(eq=False)
+class SensorBodyCoordinates(_Sensor):
+    """All coordinates of a body (for drawing it, or any derived output)."""
+    bodyNumber: int
+
+    def check(self, mbs):
+        mbs.object_of(self.bodyNumber, self)
+
+    def needs(self, mbs):
+        return mbs.coordinate_index(self.bodyNumber), np.zeros(0, dtype=int)
+
+    def evaluate(self, mbs, rec):
+        return rec.q[:, mbs.coordinate_index(self.bodyNumber)]

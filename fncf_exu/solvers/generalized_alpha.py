@@ -292,7 +292,10 @@ class GeneralizedAlpha:
             floats = np.array([h, c_acc, bt, beta_p, gm, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                                nt.modifiedNewtonContractivity, gm / (bt * h)])
             status, iterations, norms = kernels.newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv,
-                                                            problem.group, problem._px, problem._py, ints, floats)
+                                                            problem.group, problem._px, problem._py, ints, floats,
+                                                            kernels.active_functions(F),
+                                                            kernels.work_arrays(a.size, lam.size))
+            norms = norms.copy()
             self.stats.newton_iterations += iterations
             self.stats.factorizations += int(norms[3])
             if status == kernels.CONVERGED:

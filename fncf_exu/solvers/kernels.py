@@ -17,13 +17,13 @@ DONE, SELECT = 10, 11
 
 
 @njit(cache=True)
-def _residual(q, v, a, lam, F, active_fns, P, beta_p, out):
-    """out[:nq] = −(M a + D v + K q + C_qᵀ λ − Q), out[nq:] = −β' c(q)."""
+def _residual(q, v, a, lam, F, active_fns, P, beta_p, out, res, c):
+    """out[:nq] = −(M a + D v + K q + C_qᵀ λ − Q), out[nq:] = −β' c(q); ``res``, ``c``: work arrays."""
     (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
      cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P
     nq = q.size
     nc = lam.size
-    res = M @ a
+    res[:] = M @ a
     for t in range(k_r.size):
         res[k_r[t]] += k_v[t] * q[k_c[t]]
     for t in range(d_r.size):
@@ -34,7 +34,7 @@ def _residual(q, v, a, lam, F, active_fns, P, beta_p, out):
             res[ql_row[t]] -= ql_coef[t] * value * q[ql_j[t]]
         for t in range(qc_ptr[f], qc_ptr[f + 1]):
             res[qc_row[t]] -= qc_coef[t] * value
-    c = np.zeros(nc)
+    c[:] = 0.0
     for t in range(cq_row.size):
         r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
         c[r] += cf * q[j] * q[k]
@@ -125,7 +125,13 @@ def active_functions(F):
 
 
 @njit(cache=True)
-def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, ints, floats):
+def work_arrays(nq, nc):
+    n = nq + nc
+    return np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4)
+
+
+@njit(cache=True)
+def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, ints, floats, active_fns, work):
     """Modified Newton on (q̈, λ) from the guess (a, lam), in place. Returns (status, iterations, norms).
 
     ints = [rot_c, rot_s (positions of cos/sin of the rotating frame, -1: no frame reuse), max_iter, fresh]
@@ -133,24 +139,23 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
     the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
+    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms) of
+    :func:`work_arrays`, reused across steps.
     """
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
     rtol, atol, contractivity, gamma_p = floats[6], floats[7], floats[8], floats[9]
     nq = a.size
     n = nq + lam.size
-    rhs = np.empty(n)
-    q = np.empty(nq)
-    v = np.empty(nq)
-    active_fns = active_functions(F)
+    rhs, q, v, dx, res, c, norms = work
     err_prev = np.inf
-    norms = np.zeros(4)
+    norms[:] = 0.0
     for it in range(1, max_iter + 1):
         for i in range(nq):
             acc = acc_base[i] + c_acc * a[i]
             q[i] = q_base[i] + h * h * bt * acc
             v[i] = v_base[i] + h * gm * acc
-        _residual(q, v, a, lam, F, active_fns, P, beta_p, rhs)
+        _residual(q, v, a, lam, F, active_fns, P, beta_p, rhs, res, c)
         rmax = 0.0
         for i in range(n):
             if not np.isfinite(rhs[i]):
@@ -164,7 +169,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         if rot_c >= 0:
             phi = np.arctan2(q[rot_s], q[rot_c]) - frame0
             _rotate(rhs, px, py, -phi)
-        dx = Jinv @ rhs
+        dx[:] = Jinv @ rhs
         if rot_c >= 0:
             _rotate(dx, px, py, phi)
         dq0, q0, dq1, q1 = 0.0, 0.0, 0.0, 0.0
@@ -245,6 +250,16 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     iterations = 0
     refreshes = 0.0
     norms = np.zeros(4)
+    work = work_arrays(nq, nc)
+    n_load = 0
+    load_fns = np.empty(modal_patterns.shape[0], dtype=np.int64)   # columns that load the basis body's modes
+    for j in range(modal_patterns.shape[0]):
+        for mode in range(modal_patterns.shape[1]):
+            if modal_patterns[j, mode] != 0.0:
+                load_fns[n_load] = j
+                n_load += 1
+                break
+    load_fns = load_fns[:n_load]
     for i in range(i0, i1):
         for k in range(nq):
             q_base[k] = q[k] + h * v[k] + h * h * (0.5 - bt) * acc[k]
@@ -254,12 +269,12 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         lam_new[:] = lam
         F = F_table[i]
         status, its, norms = newton_step(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
-                                         step_ints, step_floats)
+                                         step_ints, step_floats, active_functions(F), work)
         iterations += its
         refreshes += norms[3]
         norms[3] = refreshes
         if status != CONVERGED:
-            return status, i, iterations, norms, previous_total
+            return status, i, iterations, norms.copy(), previous_total
         step_ints[3] = 0
         for k in range(nq):
             acc[k] = acc_base[k] + c_acc * a_new[k]
@@ -319,7 +334,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         for mode in range(m):
             f = 0.0
             f_next = 0.0
-            for j in range(F.size):
+            for j in load_fns:
                 if F[j] != 0.0:
                     f += F[j] * modal_patterns[j, mode]
                 if F_next[j] != 0.0:
@@ -338,7 +353,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
                 change = True
             if change:
                 return SELECT, i, iterations, norms, previous_total
-    return DONE, i1, iterations, norms, previous_total
+    return DONE, i1, iterations, norms.copy(), previous_total
 
 
 def warm_up():
@@ -360,5 +375,6 @@ def warm_up():
               np.zeros(1, dtype=np.int64), i64, i64, ints, floats, np.array([0.0, 0.0, 0.1, np.inf, 1.0, 1e-8]),
               basis, bound, rec, 0, 1)
     newton_step(np.zeros(1), np.zeros(0), np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), P, np.eye(1),
-                np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:10])
+                np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:10], active_functions(np.ones(1)),
+                work_arrays(1, 0))
     constraint_max(np.zeros(1), np.ones(1), P, 0)

@@ -314,9 +314,18 @@ class MainSystem:
         return problem
 
     def function_values(self, t):
-        """Every time function at t, once per t for all active sets."""
+        """Every time function at t, once per t for all active sets (a row of the run's table when t is a
+        step time of the run in progress)."""
         if self._load_values_t != t:
-            self._load_values = np.array([f.value(t) for f in self.full.functions], dtype=float)
+            table = getattr(self, "_run_table", None)
+            row = None
+            if table is not None:
+                times, values = table
+                i = int(np.searchsorted(times, t))
+                if i < times.size and times[i] == t:
+                    row = values[i]
+            self._load_values = row if row is not None else \
+                np.array([f.value(t) for f in self.full.functions], dtype=float)
             self._load_values_t = t
         return self._load_values
 
@@ -340,7 +349,11 @@ class MainSystem:
         return self._q0
 
     def GetSensorStoredData(self, sensor):
-        """[t, values…] rows of a sensor after ``SolveDynamic`` (Exudyn's layout)."""
+        """[t, values…] rows of a sensor (its number, or the item) after ``SolveDynamic`` (Exudyn's layout)."""
+        if isinstance(sensor, (int, np.integer)):
+            if not 0 <= sensor < len(self.sensors):
+                raise SettingsError(f"sensor number {sensor!r} is not in 0..{len(self.sensors) - 1}")
+            sensor = self.sensors[sensor]
         if sensor not in self.sensor_data:
             raise SettingsError(f"sensor {sensor!r} has no stored data: run SolveDynamic first")
         return self.sensor_data[sensor]
@@ -501,7 +514,14 @@ class Problem:
         return self.body.coordinate_energy(lay, q[self.body_slice], v[self.body_slice])
 
     def basis_data(self, dwell):
-        """The ``basis`` tuple of :func:`fncf_exu.solvers.kernels.integrate`."""
+        """The ``basis`` tuple of :func:`fncf_exu.solvers.kernels.integrate` (cached: ``dwell`` is updated in place)."""
+        cached = getattr(self, "_basis_data", None)
+        if cached is not None and cached[5] is dwell:
+            return cached
+        self._basis_data = self._make_basis_data(dwell)
+        return self._basis_data
+
+    def _make_basis_data(self, dwell):
         i64 = np.int64
         if self.body is None:
             e = np.zeros(0, dtype=i64)
@@ -515,6 +535,14 @@ class Problem:
     def bound_data(self, limits):
         """The ``bound`` tuple of :func:`fncf_exu.solvers.kernels.integrate`: every FNCF body's δ positions
         with max|φ_k| / its deflection limit."""
+        key = tuple(sorted(limits.items()))
+        cached = getattr(self, "_bound_data", None)
+        if cached is not None and cached[0] == key:
+            return cached[1]
+        self._bound_data = (key, self._make_bound_data(limits))
+        return self._bound_data[1]
+
+    def _make_bound_data(self, limits):
         pos, w, owner = [], [], []
         qmap = self.arrays.qmap
         for n, (i, o) in enumerate((i, o) for i, o in enumerate(self.mbs.objects) if getattr(o, "kind", None) == "fncf"):
@@ -920,8 +948,21 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
     chunk = max(1, n_steps // 20)
     if checkpoints.every_steps:
         chunk = min(chunk, checkpoints.every_steps)
-    i, fresh_needed = start, False
+    i = start
     n_run = tables.n_valid
+    mbs._run_table = (times, tables.values)
+    try:
+        _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
+                       q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps)
+    finally:
+        mbs._run_table = None
+        mbs._load_values_t = None
+
+
+def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
+                   q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps):
+    from fncf_exu.solvers import kernels
+    fresh_needed = False
     while i < n_run:
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
         P = problem.kernel_data()
@@ -1032,7 +1073,9 @@ def _change_active_set(mbs, problem, state, new_active, basis):
         vectors.append(y)
     q, v, a, acc = vectors
     body = mbs.body
-    started = np.setdiff1d(new_problem.active_modes, problem.active_modes, assume_unique=True)
+    was_active = np.zeros(body.m, dtype=bool)
+    was_active[problem.active_modes] = True
+    started = new_problem.active_modes[~was_active[new_problem.active_modes]]
     if started.size:
         delta, delta_dot = basis.restart_values(started)
         full_lay = body.layout(None)
