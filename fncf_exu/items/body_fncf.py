@@ -190,7 +190,7 @@ class FNCFBody:
         _, rho, delta, _ = self.split(lay, q)
         L = self.spec.column_length
         cols = rho.reshape(-1, L)
-        Cq = np.zeros((lay.nc, lay.nq))
+        Cq = np.zeros((lay.nc, lay.nq), dtype=q.dtype)     # complex q: complex-step derivatives
         for row, (i, j) in enumerate(self.spec.orthonormal_pairs):
             Cq[row, lay.rho[i * L:(i + 1) * L]] += cols[j]
             Cq[row, lay.rho[j * L:(j + 1) * L]] += cols[i]
@@ -205,7 +205,7 @@ class FNCFBody:
         """C_qᵀ λ without forming C_q (the residual's hot path)."""
         _, rho, delta, _ = self.split(lay, q)
         L = self.spec.column_length
-        out = np.zeros(lay.nq)
+        out = np.zeros(lay.nq, dtype=np.result_type(q, lam))
         cols = rho.reshape(-1, L)
         lam_orth = lam[:lay.n_orth]
         Lam = lam[lay.n_orth:].reshape(lay.ma, self.r)
@@ -221,7 +221,7 @@ class FNCFBody:
     def constraint_hessian(self, lay, lam):
         """∂(C_qᵀ λ)/∂q: constant in q, linear in λ (all constraints are quadratic or bilinear)."""
         L = self.spec.column_length
-        H = np.zeros((lay.nq, lay.nq))
+        H = np.zeros((lay.nq, lay.nq), dtype=np.result_type(lam, float))
         for lam_ij, (i, j) in zip(lam[:lay.n_orth], self.spec.orthonormal_pairs):
             for a, b in ((i, j), (j, i)):
                 H[np.ix_(lay.rho[a * L:(a + 1) * L], lay.rho[b * L:(b + 1) * L])] += lam_ij * np.eye(L)

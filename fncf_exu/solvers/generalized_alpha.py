@@ -7,6 +7,7 @@ The physics enters as a *problem* object (see :class:`fncf_exu.system.AssembledP
 - ``constraints(t, q)``: c(q, t);
 - ``jacobians(t, q, lam)``: (K_t, C_q) with K_t = ∂(K q + C_qᵀ λ − Q)/∂q;
 - ``acceleration_constraint_term(t, q, v)``: c̈ − C_q q̈;
+- ``constraint_rate_term(t, q)``: c_t = ∂c/∂t (the velocity constraint is C_q q̇ + c_t = 0);
 - ``frame_angle(q)`` and ``rotate(x, phi)``: the equations are invariant under a rotation of the
   frame about z, so a factorisation made at one frame angle serves any other after rotating
   the right-hand side (stacked [q; λ]) into its frame;
@@ -56,6 +57,18 @@ class NewtonSettings:
 class GeneralizedAlphaSettings:
     spectralRadius: float = 0.9
     computeInitialAccelerations: bool = True
+    # SPEC §10: after each converged step, project q̇ onto C_q q̇ + c_t = 0 and (q̈, λ) onto c̈ = 0 in
+    # the mass metric, and rebuild the auxiliary acceleration from q̈. False: the landed index-3 scheme
+    # (unstable for ρ∞ > 1 − 1.46 Ω h), kept for comparison.
+    projectVelocityAcceleration: bool = True
+    projectionRefinementSweeps: int = 2     # extra sweeps with the cached (stale, rotated) inverse
+
+    def validate(self):
+        self.coefficients()
+        sweeps = self.projectionRefinementSweeps
+        if not (isinstance(sweeps, (int, np.integer)) and 0 <= sweeps <= 10):
+            raise SettingsError(f"generalizedAlpha.projectionRefinementSweeps must be an integer in [0, 10], "
+                                f"got {sweeps!r}")
 
     def coefficients(self):
         rho = self.spectralRadius
@@ -76,6 +89,7 @@ class SolverStatistics:
     jacobian_updates: int = 0
     factorizations: int = 0
     cache_hits: int = 0
+    projection_factorizations: int = 0
 
 
 class FactorizationCache:
@@ -113,6 +127,9 @@ class GeneralizedAlpha:
             raise SettingsError(f"unknown engine {engine!r}; choose 'numba' or 'numpy'")
         self.engine = engine
         self.alpha_settings = alpha_settings or GeneralizedAlphaSettings()
+        self.alpha_settings.validate()
+        self.project = bool(self.alpha_settings.projectVelocityAcceleration)
+        self.sweeps = int(self.alpha_settings.projectionRefinementSweeps)
         self.newton = newton or NewtonSettings()
         self.newton.validate()
         self.alpha_m, self.alpha_f, self.gamma, self.beta = self.alpha_settings.coefficients()
@@ -214,8 +231,65 @@ class GeneralizedAlpha:
             raise self._diverged(f"converged increments but constraint residual {residual:.3e} > "
                                  f"newton.constraintTolerance={self.newton.constraintTolerance:g} (the solution "
                                  f"is running away)", step_index, t1, norms, problem)
+        if self.project:
+            v, a, acc, lam = self.project_state(problem, t1, q, v, a, acc, lam, c_acc)
         self.stats.steps += 1
         return State(t1, q, v, a, acc, lam, residual)
+
+    # ---- projection onto the velocity and acceleration constraints (SPEC §10) ---------------------
+    def project_state(self, problem, t1, q, v, a, acc, lam, c_acc):
+        """Mass-orthogonal projection of q̇ onto C_q q̇ + c_t = 0, then of (q̈, λ) onto
+        C_q q̈ + (c̈ − C_q q̈)(q̇) = 0, and acc rebuilt from the projected q̈ (acc = acc_base + c_acc q̈).
+
+        Each projection solves [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −(C_q x + g)] (so M Δq̈ + C_qᵀ Δλ = 0:
+        the equations of motion keep their residual). The reference path refines with the full residual
+        of that system, so it converges to the exact projection; without modified Newton it solves exactly.
+        """
+        Cq = problem.jacobians(t1, q, np.zeros(problem.nc))[1]
+        solve = self._projection_solver(problem, t1, q, Cq)
+        dv, _ = self._project_onto(problem.mass, Cq, solve, v, -problem.constraint_rate_term(t1, q))
+        v = v + dv
+        da, dlam = self._project_onto(problem.mass, Cq, solve, a, -problem.acceleration_constraint_term(t1, q, v))
+        return v, a + da, acc + c_acc * da, lam + dlam
+
+    def _project_onto(self, M, Cq, solve, x, target):
+        nq = x.size
+        b = np.concatenate([np.zeros_like(target, shape=nq), target - Cq @ x])
+        if solve.exact:
+            sol = solve(b)
+            return sol[:nq], sol[nq:]
+        dx = np.zeros_like(b, shape=nq)
+        mu = np.zeros_like(b, shape=Cq.shape[0])
+        for _ in range(1 + self.sweeps):
+            sol = solve(b)
+            dx, mu = dx + sol[:nq], mu + sol[nq:]
+            b = np.concatenate([-(M @ dx + Cq.T @ mu), target - Cq @ (x + dx)])
+        return dx, mu
+
+    def _projection_solver(self, problem, t1, q, Cq):
+        """x ↦ A⁻¹x for A = [[M, C_qᵀ], [C_q, 0]]: exact at q without modified Newton, else one cached LU
+        per active set, made at some frame angle and rotated like the iteration matrix."""
+        def matrix():
+            nq, nc = q.size, Cq.shape[0]
+            A = np.zeros((nq + nc, nq + nc), dtype=np.result_type(problem.mass, Cq))
+            A[:nq, :nq], A[:nq, nq:], A[nq:, :nq] = problem.mass, Cq.T, Cq
+            self.stats.projection_factorizations += 1
+            return A
+        if not self.newton.useModifiedNewton:
+            A = matrix()
+            solve = lambda b: la.solve(A, b, check_finite=False)
+            solve.exact = True
+            return solve
+        key = (problem.key, "projection")
+        cached = self.cache.get(key)
+        if cached is None:
+            cached = (la.lu_factor(matrix(), check_finite=False), problem.frame_angle(q))
+            self.cache.put(key, cached)
+        lu, frame = cached
+        phi = problem.frame_angle(q) - frame
+        solve = lambda b: problem.rotate(la.lu_solve(lu, problem.rotate(b, -phi), check_finite=False), phi)
+        solve.exact = False
+        return solve
 
     def beta_prime(self, h):
         return (1 - self.alpha_m) / (self.beta * h * h * (1 - self.alpha_f))
@@ -266,7 +340,7 @@ class GeneralizedAlpha:
         Kt, Cq = problem.jacobians(t1, q, lam)
         self.stats.jacobian_updates += 1
         nq, nc = q.size, Cq.shape[0]
-        J = np.empty((nq + nc, nq + nc))
+        J = np.empty((nq + nc, nq + nc), dtype=np.result_type(Kt, Cq))
         J[:nq, :nq] = problem.mass + Kt / beta_p
         J[:nq, nq:] = Cq.T
         J[nq:, :nq] = Cq

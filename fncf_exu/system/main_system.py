@@ -44,7 +44,7 @@ class TimeIntegrationSettings:
         if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
             raise SettingsError(f"timeIntegration.endTime must be finite and > startTime={t0!r}, got {t1!r}")
         self.newton.validate()
-        self.generalizedAlpha.coefficients()
+        self.generalizedAlpha.validate()
 
 
 @dataclass
@@ -354,7 +354,7 @@ class AssembledProblem:
         return kd
 
     def frame_angle(self, q):
-        rho = q[self.lay.rho]
+        rho = np.real(q[self.lay.rho])
         return float(np.arctan2(rho[1], rho[0]))
 
     def rotate(self, x, phi):
@@ -431,6 +431,15 @@ class AssembledProblem:
             parts.append([-2 * w * (rho_d[1] * s + rho_d[0] * c) - dw * (rho[1] * s + rho[0] * c)
                           - w * w * (rho[1] * c - rho[0] * s)])
         return np.concatenate(parts)
+
+    def constraint_rate_term(self, t, q):
+        """c_t = ∂c/∂t: nonzero only on the drive row, −ω (ρ₁ sin θ + ρ₀ cos θ)."""
+        out = np.zeros(self.nc, dtype=q.dtype)
+        if self.n_drive:
+            drive, rho = self.mbs.drive, q[self.lay.rho]
+            th, w = drive.angle(t), drive.angular_velocity(t)
+            out[-1] = -w * (rho[1] * np.sin(th) + rho[0] * np.cos(th))
+        return out
 
     def initial_coordinates(self, t, delta=None, delta_dot=None):
         """Consistent (q, v) at time t with the drive's angle and rate and the given modal state."""

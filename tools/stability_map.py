@@ -1,0 +1,191 @@
+"""Spectral radius of the generalized-α one-step map about the steadily spinning rotor (SPEC §10).
+
+The map x_n = (q, q̇, q̈, acc) ↦ x_{n+1} is the solver's own step (the numpy reference engine, exact
+Newton to 1e-13, so that it is complex-analytic); its Jacobian comes from complex steps, one per state
+coordinate, and is rotated back into the moving frame (dG = R(−Ωh) dF), where the steady state is a
+fixed point. The base point is the closed-form steady spin, δ = ω²(Ω² − ω²)⁻¹ΦᵀMX, with consistent
+velocities and accelerations. A radius > 1 means exponential growth of the discrete solution.
+
+    python tools/stability_map.py [--quick] [--modes 1 10] [--forms compact 3d] [--no-projection]
+                                  [--readme]   # also writes benchmarks/stability_map.png
+
+Writes out/stability_map.{csv,png} (the PNG: max radius over the modes and forms, against spin and
+ρ∞, one panel per dt, fix on and off).
+"""
+import argparse
+import csv
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+RPM = 2 * np.pi / 60
+
+
+@dataclass(frozen=True)
+class ConstantSpin:
+    """θ(t) = ω t: a steady prescribed spin from t = 0."""
+    omega: float
+
+    def angle(self, t):
+        return self.omega * t
+
+    def angular_velocity(self, t):
+        return self.omega
+
+    def angular_acceleration(self, t):
+        return 0.0
+
+
+def _rho_derivatives(spec, theta):
+    """ρ(θ), dρ/dθ, d²ρ/dθ² for a rotation about z (vec(A) forms: only the xy block turns)."""
+    rho = spec.rho_of_angle(theta)
+    rho_d = (spec.rho_of_angle(theta + 0.5 * np.pi) - spec.rho_of_angle(theta - 0.5 * np.pi)) / 2
+    rho_dd = (spec.rho_of_angle(theta + np.pi) - rho) / 2
+    return rho, rho_d, rho_dd
+
+
+def steady_spin_problem(model, form, rpm, rho_inf, dt, project=True):
+    """(solver, problem, state) at the closed-form steady spin; the solver is the numpy reference with exact Newton."""
+    import fncf_exu.system as fs
+    from fncf_exu.solvers.generalized_alpha import GeneralizedAlpha, GeneralizedAlphaSettings, NewtonSettings, State
+    omega = rpm * RPM
+    mbs = fs.MainSystem()
+    body = mbs.AddObject(fs.ObjectFNCF(model, form))
+    mbs.AddConstraint(fs.PinnedReference(body))
+    mbs.AddConstraint(fs.PrescribedRotation(ConstantSpin(omega), body))
+    mbs.Assemble()
+    problem = mbs.problem(None)
+    lay, spec = problem.lay, problem.body.spec
+    c = model.Phi.T @ (model.mass @ model.nodes.ravel())
+    delta = omega ** 2 * c / (model.omega ** 2 - omega ** 2)
+    rho, rho_d, rho_dd = _rho_derivatives(spec, 0.0)
+    q, v, a = (np.zeros(lay.nq) for _ in range(3))
+    q[lay.rho], v[lay.rho], a[lay.rho] = rho, omega * rho_d, omega ** 2 * rho_dd
+    q[lay.delta] = delta
+    for x, r in ((q, rho), (v, omega * rho_d), (a, omega ** 2 * rho_dd)):
+        x[lay.gamma] = np.outer(delta, r).ravel()
+    alpha = GeneralizedAlphaSettings(spectralRadius=rho_inf, projectVelocityAcceleration=project)
+    newton = NewtonSettings(relativeTolerance=1e-13, useModifiedNewton=False, maxIterations=40)
+    solver = GeneralizedAlpha(alpha, newton, engine="numpy")
+    state = solver.initial_state(problem, 0.0, q, v)
+    # the consistent accelerations of the initial solve, with q̈_δ = 0 (steady)
+    state = State(0.0, q, v, state.a, state.a.copy(), state.lam)
+    return solver, problem, state
+
+
+def one_step_jacobian(solver, problem, state, dt, h_cs=1e-30):
+    """Complex-step Jacobian of the step map, rotated back into the moving frame (4 nq × 4 nq)."""
+    from fncf_exu.solvers.generalized_alpha import State
+    nq = state.q.size
+    x0 = np.concatenate([state.q, state.v, state.a, state.acc])
+    lam = state.lam.astype(complex)
+    J = np.empty((4 * nq, 4 * nq))
+    for j in range(4 * nq):
+        x = x0.astype(complex)
+        x[j] += 1j * h_cs
+        s = solver.step(problem, State(0.0, x[:nq], x[nq:2 * nq], x[2 * nq:3 * nq], x[3 * nq:], lam), dt, t1=dt)
+        J[:, j] = np.concatenate([s.q, s.v, s.a, s.acc]).imag / h_cs
+    phi = -float(np.real(problem.mbs.drive.angle(dt)))
+    px, py = problem._px[problem._px < nq], problem._py[problem._px < nq]
+    c, s = np.cos(phi), np.sin(phi)
+    for block in range(4):
+        ix, iy = px + block * nq, py + block * nq
+        J[ix], J[iy] = c * J[ix] - s * J[iy], s * J[ix] + c * J[iy]
+    return J
+
+
+def spectral_radius(model, form, rpm, rho_inf, dt, project=True):
+    solver, problem, state = steady_spin_problem(model, form, rpm, rho_inf, dt, project)
+    J = one_step_jacobian(solver, problem, state, dt)
+    return float(np.max(np.abs(np.linalg.eigvals(J))))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="coarse grid")
+    p.add_argument("--modes", type=int, nargs="+", default=[1, 10])
+    p.add_argument("--forms", nargs="+", default=["compact", "3d"])
+    p.add_argument("--no-projection", action="store_true", help="only the landed scheme (fix off)")
+    p.add_argument("--out", default="out")
+    p.add_argument("--readme", action="store_true", help="also write benchmarks/stability_map.png")
+    args = p.parse_args(argv)
+    import fncf_exu as fx
+    full = fx.rotor_modal_model(max(args.modes))
+    if args.quick:
+        rpms = [100, 1000, 5000, 20000]
+        rhos = [0.0, 0.5, 0.9, 0.99, 1.0]
+    else:
+        rpms = [100, 200, 500, 1000, 2000, 4000, 6000, 8000, 10000, 12500, 15000, 20000]
+        rhos = [0.0, 0.25, 0.5, 0.7, 0.8, 0.85, 0.9, 0.95, 0.98, 0.99, 1.0]
+    dts = [2.5e-5, 1e-4, 1e-3]
+    projections = [False] if args.no_projection else [False, True]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    start = time.perf_counter()
+    for project in projections:
+        for modes in args.modes:
+            model = full.truncated(modes)
+            for form in args.forms:
+                for dt in dts:
+                    for rho in rhos:
+                        for rpm in rpms:
+                            r = spectral_radius(model, form, rpm, rho, dt, project)
+                            rows.append(dict(projection=project, modes=modes, form=form, dt=dt, rho_inf=rho, rpm=rpm,
+                                             omega_h=rpm * RPM * dt, radius=r))
+                print(f"projection={project} modes={modes} form={form}: max radius "
+                      f"{max(x['radius'] for x in rows if x['projection'] == project and x['modes'] == modes and x['form'] == form):.12f}"
+                      f" ({time.perf_counter() - start:.0f} s)", flush=True)
+    with open(out / "stability_map.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    for project in projections:
+        sel = [x for x in rows if x["projection"] == project]
+        print(f"projection={project}: max radius − 1 = {max(x['radius'] for x in sel) - 1:.3e} over "
+              f"{len(sel)} points")
+    paths = [out / "stability_map.png"] + ([ROOT / "benchmarks" / "stability_map.png"] if args.readme else [])
+    plot(rows, rpms, rhos, dts, projections, paths)
+    print("wrote", ", ".join(str(x) for x in [out / "stability_map.csv"] + paths))
+
+
+def plot(rows, rpms, rhos, dts, projections, paths):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import TwoSlopeNorm
+    fig, axes = plt.subplots(len(projections), len(dts), figsize=(4.2 * len(dts), 3.6 * len(projections)),
+                             squeeze=False, constrained_layout=True)
+    for i, project in enumerate(projections):
+        for j, dt in enumerate(dts):
+            Z = np.array([[max(x["radius"] for x in rows if x["projection"] == project and x["dt"] == dt
+                               and x["rho_inf"] == rho and x["rpm"] == rpm) - 1 for rpm in rpms] for rho in rhos])
+            ax = axes[i, j]
+            im = ax.pcolormesh(np.arange(len(rpms) + 1), np.arange(len(rhos) + 1), np.sign(Z) * np.log10(1 + np.abs(Z) / 1e-9),
+                               cmap="RdBu_r", norm=TwoSlopeNorm(0.0, -8, 8), shading="flat")
+            for (a, b), z in np.ndenumerate(Z):
+                if z > 1e-9:
+                    ax.text(b + 0.5, a + 0.5, "×", ha="center", va="center", fontsize=7)
+            ax.set_xticks(np.arange(len(rpms)) + 0.5, [f"{r:g}" for r in rpms], rotation=90, fontsize=7)
+            ax.set_yticks(np.arange(len(rhos)) + 0.5, [f"{r:g}" for r in rhos], fontsize=7)
+            ax.set_xlabel("spin [rpm]")
+            ax.set_ylabel("ρ∞")
+            ax.set_title(f"dt {dt:g} s, {'with projection (SPEC §10)' if project else 'landed index-3'}", fontsize=9)
+    cb = fig.colorbar(im, ax=axes, shrink=0.8)
+    cb.set_label("sign(r−1)·log10(1 + |r−1|/1e-9);  × : r > 1 + 1e-9")
+    fig.suptitle("spectral radius r of the one-step map about steady spin (max over modes 1/10, compact/3d)",
+                 fontsize=10)
+    for path in paths:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()
