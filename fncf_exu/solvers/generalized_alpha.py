@@ -62,6 +62,7 @@ class GeneralizedAlphaSettings:
     # (unstable for ρ∞ > 1 − 1.46 Ω h), kept for comparison.
     projectVelocityAcceleration: bool = True
     projectionRefinementSweeps: int = 2     # extra sweeps with the cached (stale, rotated) inverse
+    projectMultipliers: bool = True         # also correct λ (M Δq̈ + C_qᵀ Δλ = 0); only Newton's next guess uses it
 
     def validate(self):
         self.coefficients()
@@ -130,6 +131,7 @@ class GeneralizedAlpha:
         self.alpha_settings.validate()
         self.project = bool(self.alpha_settings.projectVelocityAcceleration)
         self.sweeps = int(self.alpha_settings.projectionRefinementSweeps)
+        self.project_multipliers = bool(self.alpha_settings.projectMultipliers)
         self.newton = newton or NewtonSettings()
         self.newton.validate()
         self.alpha_m, self.alpha_f, self.gamma, self.beta = self.alpha_settings.coefficients()
@@ -316,6 +318,45 @@ class GeneralizedAlpha:
         self.cache.put(key, cached)
         return cached[0], cached[1], template is None
 
+    def projection_columns(self, problem, t1, q, exact=False):
+        """(Pc, Pq, frame angle) for the compiled projection: the constraint columns [:, nq:] of
+        [[M, C_qᵀ], [C_q, 0]]⁻¹ and their q rows, C-contiguous. Like the iteration matrix: one per active set, the
+        principal submatrix of a full-set template (no h in it), rotated by the kernel; ``exact``
+        rebuilds it at q. Its δ-dependence (C_q holds −δ_k I) is left to the refinement sweeps."""
+        key = (problem.key, "projection-columns")
+        cached = None if exact else self.cache.get(key)
+        if cached is not None:
+            return cached
+        nq = q.size
+        templates = self.__dict__.setdefault("_templates", {})
+        tkey = (problem.key[0], "projection")
+        if not exact and hasattr(problem, "unknown_index"):
+            if tkey not in templates:
+                full = problem.full_problem()
+                S = problem.unknown_index
+                x = np.zeros(full.lay.nq + full.nc)
+                x[S[:nq]] = q
+                q_full = x[:full.lay.nq]
+                templates[tkey] = (self._projection_matrix(full, t1, q_full), full.frame_angle(q_full))
+            A_full, frame = templates[tkey]
+            S = problem.unknown_index
+            A = A_full[np.ix_(S, S)]
+        else:
+            A, frame = self._projection_matrix(problem, t1, q), problem.frame_angle(q)
+        self.stats.projection_factorizations += 1
+        inverse = la.inv(A, check_finite=False)
+        cached = (np.ascontiguousarray(inverse[:, nq:]), np.ascontiguousarray(inverse[:nq, nq:]), frame)
+        self.cache.put(key, cached)
+        return cached
+
+    @staticmethod
+    def _projection_matrix(problem, t1, q):
+        Cq = problem.jacobians(t1, q, np.zeros(problem.nc))[1]
+        nq, nc = q.size, Cq.shape[0]
+        A = np.zeros((nq + nc, nq + nc))
+        A[:nq, :nq], A[:nq, nq:], A[nq:, :nq] = problem.mass, Cq.T, Cq
+        return A
+
     def _template(self, problem, h, t1, q, lam, beta_p):
         """The full-set iteration matrix and its frame angle, built once per (system, h).
 
@@ -382,7 +423,14 @@ class GeneralizedAlpha:
             raise self._diverged(f"converged increments but constraint residual {residual:.3e} > "
                                  f"newton.constraintTolerance={nt.constraintTolerance:g} (the solution is running "
                                  f"away)", step_index, t1, [tuple(norms)], problem)
-        return State(t1, q, v_base + h * gm * acc, a, acc, lam, residual)
+        v = v_base + h * gm * acc
+        if self.project:
+            Pc, Pq, frame_p = self.projection_columns(problem, t1, q)
+            w, dw = problem.drive_rates(t1)
+            kernels.project_state(q, v, a, acc, lam, Pc, Pq, frame_p, theta, w, dw, c_acc, kd.d, kd.r, kd.L, kd.ma,
+                                  kd.pairs, kd.n_pin, kd.has_drive, kd.px, kd.py, self.sweeps,
+                                  self.project_multipliers)
+        return State(t1, q, v, a, acc, lam, residual)
 
     def _increment_error(self, dq, q, n_rigid):
         """Position-level increment per group (rigid frame, flexible) against rtol·|q| + atol; ≤ 1 is converged."""

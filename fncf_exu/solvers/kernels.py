@@ -159,6 +159,120 @@ def constraint_max(q, theta, d, r, L, ma, pairs, n_pin, has_drive):
     return out
 
 
+@njit(cache=True)
+def _constraint_times(q, x, theta, d, r, L, ma, pairs, n_pin, has_drive, out):
+    """out = C_q(q) x over orthonormality, bilinear, pin and drive rows."""
+    rho0, dlt0, gam0 = d, d + r, d + r + ma
+    n_orth = pairs.shape[0]
+    for p in range(n_orth):
+        ci, cj = pairs[p, 0], pairs[p, 1]
+        s = 0.0
+        for k in range(L):
+            s += q[rho0 + ci * L + k] * x[rho0 + cj * L + k] + q[rho0 + cj * L + k] * x[rho0 + ci * L + k]
+        out[p] = s
+    for m in range(ma):
+        for k in range(r):
+            out[n_orth + m * r + k] = x[gam0 + m * r + k] - q[dlt0 + m] * x[rho0 + k] - x[dlt0 + m] * q[rho0 + k]
+    row = n_orth + ma * r
+    for k in range(n_pin):
+        out[row + k] = x[k]
+    if has_drive:
+        out[row + n_pin] = x[rho0 + 1] * np.cos(theta) - x[rho0] * np.sin(theta)
+
+
+@njit(cache=True)
+def _violation(q, v, x, level, theta, omega, domega, d, r, L, ma, pairs, n_pin, has_drive, out):
+    """level 1: C_q x + c_t (x = q̇); level 2: C_q x + (c̈ − C_q q̈)(q, q̇) (x = q̈). Max-norm returned."""
+    _constraint_times(q, x, theta, d, r, L, ma, pairs, n_pin, has_drive, out)
+    rho0, dlt0 = d, d + r
+    c, s = np.cos(theta), np.sin(theta)
+    n_orth = pairs.shape[0]
+    row = n_orth + ma * r + n_pin
+    if level == 1:
+        if has_drive:
+            out[row] -= omega * (q[rho0 + 1] * s + q[rho0] * c)
+    else:
+        for p in range(n_orth):
+            ci, cj = pairs[p, 0], pairs[p, 1]
+            acc = 0.0
+            for k in range(L):
+                acc += v[rho0 + ci * L + k] * v[rho0 + cj * L + k]
+            out[p] += 2.0 * acc
+        for m in range(ma):
+            for k in range(r):
+                out[n_orth + m * r + k] -= 2.0 * v[dlt0 + m] * v[rho0 + k]
+        if has_drive:
+            out[row] += (-2.0 * omega * (v[rho0 + 1] * s + v[rho0] * c) - domega * (q[rho0 + 1] * s + q[rho0] * c)
+                         - omega * omega * (q[rho0 + 1] * c - q[rho0] * s))
+    g = 0.0
+    for i in range(out.size):
+        g = max(g, abs(out[i]))
+    return g
+
+
+@njit(cache=True)
+def _project_level(q, v, x, lam, level, Pc, Pq, frame0, theta, omega, domega, d, r, L, ma, pairs, n_pin, has_drive,
+                   px, py, sweeps, with_lam, g, z):
+    """x += Δx (and λ += μ at level 2), with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −violation]: the cached
+    inverse's constraint columns Pc (made at frame angle frame0, rotated to q's), then up to ``sweeps``
+    refinement sweeps on the remaining violation, stopped at round-off. Returns the applications made."""
+    nq = q.size
+    n = z.size
+    phi = np.arctan2(q[d + 1], q[d]) - frame0
+    scale = 0.0
+    for i in range(nq):
+        scale = max(scale, abs(x[i]))
+    gmax = _violation(q, v, x, level, theta, omega, domega, d, r, L, ma, pairs, n_pin, has_drive, g)
+    used = 0
+    for sweep in range(sweeps + 1):
+        if gmax <= 1e-15 * scale or gmax == 0.0:
+            break
+        z[:nq] = 0.0
+        for i in range(nq, n):
+            z[i] = -g[i - nq]
+        _rotate(z, px, py, -phi)
+        zc = z[nq:].copy()
+        if level == 1 or not with_lam:
+            y = Pq @ zc
+        else:
+            y = Pc @ zc
+        for i in range(y.size):
+            z[i] = y[i]
+        _rotate(z, px, py, phi)
+        for i in range(nq):
+            x[i] += z[i]
+        if level == 2 and with_lam:
+            for i in range(nq, n):
+                lam[i - nq] += z[i]
+        used += 1
+        if sweep < sweeps:
+            previous = gmax
+            gmax = _violation(q, v, x, level, theta, omega, domega, d, r, L, ma, pairs, n_pin, has_drive, g)
+            if gmax > 0.5 * previous:       # round-off floor: further sweeps cannot help
+                break
+    return used
+
+
+@njit(cache=True)
+def project_state(q, v, a, acc, lam, Pc, Pq, frame0, theta, omega, domega, c_acc, d, r, L, ma, pairs, n_pin, has_drive,
+                  px, py, sweeps, with_lam=True):
+    """SPEC §10, in place: q̇ onto C_q q̇ + c_t = 0, then (q̈, λ) onto the acceleration constraints with
+    the projected q̇, both mass-orthogonal; acc moves with q̈ as acc = acc_base + c_acc q̈ does.
+    Returns the number of inverse applications (velocity + acceleration)."""
+    nq = q.size
+    nc = lam.size
+    g = np.empty(nc)
+    z = np.empty(nq + nc)
+    used = _project_level(q, v, v, lam, 1, Pc, Pq, frame0, theta, omega, domega, d, r, L, ma, pairs, n_pin, has_drive,
+                          px, py, sweeps, False, g, z)
+    a_old = a.copy()
+    used += _project_level(q, v, a, lam, 2, Pc, Pq, frame0, theta, omega, domega, d, r, L, ma, pairs, n_pin, has_drive,
+                           px, py, sweeps, with_lam, g, z)
+    for i in range(nq):
+        acc[i] += c_acc * (a[i] - a_old[i])
+    return used
+
+
 def warm_up():
     """Compile (or load from the on-disk cache) outside any timed loop."""
     nq, nc = 4 + 3, 1 + 2 + 2 + 1
@@ -172,13 +286,16 @@ def warm_up():
                 np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3]))
     constraint_max(q, 0.0, 2, 2, 2, 1, pairs, 2, True)
     m, n = 2, 3
-    ints = np.array([2, 2, 2, 1, 2, 1, 4, 1, 1], dtype=np.int64)
-    floats = np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3, 0.0, 0.5, 0.5])
+    ints = np.array([2, 2, 2, 1, 2, 1, 4, 1, 1, 1, 2, 1], dtype=np.int64)
+    floats = np.array([1e-4, 1.0, 0.25, 1.0, 0.0, 0.0, 1e-10, 1e-15, 0.3, 0.0, 0.5, 0.5, 0.0])
     integrate(q.copy(), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nc), np.eye(nq), np.zeros(nq),
               np.zeros((1, nq, 2)), np.zeros((n, 1)), np.zeros(n), np.arange(1, n + 1) * 1e-4, eye, pairs, idx,
               idx + 1, ints, floats, np.array([1.0, 0.0, 0.1, np.inf, 1.0, 1e-8, 1.0]), np.array([0], dtype=np.int64),
               np.ones(m), np.ones(m), np.zeros(m), np.zeros((1, m)), np.zeros((m * 2, 4)), np.zeros((n, m)), np.zeros((n, m)),
-              np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)), 0, 1)
+              np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)), 0, 1, np.ascontiguousarray(eye[:, nq:]),
+              np.ascontiguousarray(eye[:nq, nq:]), np.zeros((n, 2)))
+    project_state(q.copy(), np.zeros(nq), np.zeros(nq), np.zeros(nq), np.zeros(nc), np.ascontiguousarray(eye[:, nq:]),
+                  np.ascontiguousarray(eye[:nq, nq:]), 0.0, 0.0, 1.0, 0.0, 1.0, 2, 2, 2, 1, pairs, 2, True, idx, idx + 1, 2)
 
 
 DONE, SELECT = 10, 11
@@ -187,13 +304,16 @@ DONE, SELECT = 10, 11
 @njit(cache=True)
 def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_table, t_table, Jinv, pairs, px, py,
               ints, floats, selection, active, omega, phi_max, dwell_until, modal_patterns, mass_gamma_frame,
-              rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, i0, i1):
+              rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, i0, i1, Pc, Pq, rate_table):
     """Steps i0..i1-1 of a run with tabulated loads and drive angles, recording as it goes.
 
     Returns (status, i, iterations, norms, previous_total): DONE after step i1-1; SELECT after step i
     when the basis may change its active set (the Python basis decides); REFRESH / NOT_CONVERGED /
     NOT_FINITE before step i, with the state left at step i-1.
-    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f, γ].
+    ints, floats: as :func:`newton_step`, ints extended by [project, refinement sweeps, project λ], floats by
+    [α_m, α_f, γ, frame angle of Pc]. With project != 0, every converged step is followed by
+    :func:`project_state` with Pc (constraint columns of [[M, C_qᵀ], [C_q, 0]]⁻¹) and rate_table[i] = [ω, ω̇]
+    of the drive.
     selection = [rule (0 none, 1 predictive, 2 seed), threshold_abs, threshold_rel, previous total energy,
     hysteresis (predictive: drop below threshold / hysteresis), constraint tolerance, deflection limit]; a
     converged step whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound
@@ -203,6 +323,7 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
     d, r, ma = ints[0], ints[1], ints[3]
     h, c_acc, bt = floats[0], floats[1], floats[2]
     am, af, gm = floats[9], floats[10], floats[11]
+    project, sweeps, frame0_p = ints[9] != 0, ints[10], floats[12]
     nq, nl, m = q.size, load_patterns.shape[0], omega.size
     n_rigid = d + r
     rule = int(selection[0])
@@ -244,6 +365,9 @@ def integrate(q, v, a, acc, lam, mass, kdiag, load_patterns, load_table, theta_t
             v[k] = v_base[k] + h * gm * acc[k]
             a[k] = a_new[k]
         lam[:] = lam_new
+        if project:
+            project_state(q, v, a, acc, lam, Pc, Pq, frame0_p, theta_table[i], rate_table[i, 0], rate_table[i, 1], c_acc,
+                          d, r, ints[2], ma, pairs, ints[4], ints[5] != 0, px, py, sweeps, ints[11] != 0)
         rec_residual[i] = constraint_max(q, theta_table[i], d, r, ints[2], ma, pairs, ints[4], ints[5] != 0)
         if not rec_residual[i] <= selection[5]:
             norms[1] = rec_residual[i]

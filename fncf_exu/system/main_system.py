@@ -341,6 +341,12 @@ class AssembledProblem:
     def drive_angle(self, t):
         return float(self.mbs.drive.angle(t)) if self.n_drive else 0.0
 
+    def drive_rates(self, t):
+        """(ω, ω̇) of the drive at t, for c_t and c_tt of the projection (zeros without a drive)."""
+        if not self.n_drive:
+            return 0.0, 0.0
+        return float(self.mbs.drive.angular_velocity(t)), float(self.mbs.drive.angular_acceleration(t))
+
     def kernel_data(self):
         """Flat arrays and sizes for :func:`fncf_exu.solvers.kernels.newton_step`."""
         kd = getattr(self, "_kernel_data", None)
@@ -656,7 +662,10 @@ def _tabulate(mbs, times):
         item, local = owners[j]
         error = LoadError(f"{item.describe(local)} is not finite at t={float(times[i])!r}: {float(loads[i, j])!r}")
     theta = np.array([mbs.drive.angle(t) for t in times]) if mbs.drive else np.zeros(times.size)
-    return SimpleNamespace(loads=loads, theta=theta, n_valid=int(bad[0]) if bad.size else times.size, error=error)
+    rates = np.array([[mbs.drive.angular_velocity(t), mbs.drive.angular_acceleration(t)] for t in times],
+                     dtype=float).reshape(times.size, 2) if mbs.drive else np.zeros((times.size, 2))
+    return SimpleNamespace(loads=loads, theta=theta, rates=rates, n_valid=int(bad[0]) if bad.size else times.size,
+                           error=error)
 
 
 _RULES = {None: 0, "predictive": 1, "seed": 2}
@@ -688,17 +697,21 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
         kd = problem.kernel_data()
         nt = solver.newton
-        ints = np.array([kd.d, kd.r, kd.L, kd.ma, kd.n_pin, kd.has_drive, kd.n_rigid, nt.maxIterations, fresh],
-                        dtype=np.int64)
+        if solver.project:
+            Pc, Pq, frame_p = solver.projection_columns(problem, times[i], q, fresh_needed)
+        else:
+            Pc, Pq, frame_p = np.zeros((1, 1)), np.zeros((1, 1)), 0.0
+        ints = np.array([kd.d, kd.r, kd.L, kd.ma, kd.n_pin, kd.has_drive, kd.n_rigid, nt.maxIterations, fresh,
+                         solver.project, solver.sweeps, solver.project_multipliers], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h), 0.0,
                            frame0, nt.relativeTolerance, nt.absoluteTolerance, nt.modifiedNewtonContractivity,
-                           solver.alpha_m, solver.alpha_f, solver.gamma])
+                           solver.alpha_m, solver.alpha_f, solver.gamma, frame_p])
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
             q, v, a, acc, lam, kd.mass, kd.kdiag, problem.load_patterns, tables.loads, tables.theta, times, Jinv,
             kd.pairs, kd.px, kd.py, ints, floats, selection, problem.active_modes, body.omega, body.phi_max, dwell,
             problem.modal_patterns, body.mass_gamma_frame, result.delta, result.delta_dot, result.active_modes,
-            result.constraint_residual, result.selection_energy, i, stop)
+            result.constraint_residual, result.selection_energy, i, stop, Pc, Pq, tables.rates)
         solver.stats.newton_iterations += iterations
         fresh_needed = False
         if status in (kernels.DONE, kernels.SELECT):
@@ -741,7 +754,7 @@ def _info(solver, basis, wall):
     s = solver.stats
     return {"wall_time_s": wall, "steps": s.steps, "newton_iterations": s.newton_iterations,
             "jacobian_updates": s.jacobian_updates, "factorizations": s.factorizations,
-            "factorization_cache_hits": s.cache_hits, "factorization_cache_size": len(solver.cache),
+            "factorization_cache_hits": s.cache_hits, "projection_factorizations": s.projection_factorizations, "factorization_cache_size": len(solver.cache),
             **basis.summary()}
 
 

@@ -1,0 +1,109 @@
+"""Cost and effect of the velocity/acceleration projection (SPEC §10) on rotor-cyclic.
+
+rotor-cyclic, 50 modes, compact form, dt 1e-4, 1 s, fixed basis: stepping wall time with
+``generalizedAlpha.projectVelocityAcceleration`` on and off, alternating, median of the per-pair
+ratios; the probe deflection's relative RMS change; inverse applications per step; and the
+compiled projection (constraint-row sweeps with the cached, rotated inverse) against the exact
+mass-orthogonal projection of the numpy reference at the same states.
+
+    python tools/bench_projection.py [--repeats 7] [--sweeps 2] [--out out]
+"""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def run(model, project, sweeps, basis=None, multipliers=True):
+    import fncf_exu.system as fs
+    from fncf_exu.rotor.cases import rotor_cyclic_system
+    s = fs.time_step_settings(1e-4, 1.0)
+    s.timeIntegration.generalizedAlpha.projectVelocityAcceleration = project
+    s.timeIntegration.generalizedAlpha.projectionRefinementSweeps = sweeps
+    s.timeIntegration.generalizedAlpha.projectMultipliers = multipliers
+    return fs.SolveDynamic(rotor_cyclic_system(model), s, basis=basis)
+
+
+def projection_accuracy(model, sweeps, n_states=20):
+    """max over states of |x_compiled − x_exact| / |x_exact| for q̇ and q̈, after one rotor-cyclic step
+    from states sampled along a run (each state is taken before its projection)."""
+    import fncf_exu.system as fs
+    from fncf_exu.rotor.cases import rotor_cyclic_system
+    from fncf_exu.solvers.generalized_alpha import GeneralizedAlpha, GeneralizedAlphaSettings, NewtonSettings
+    mbs = rotor_cyclic_system(model)
+    problem = mbs.problem(None)
+    off = GeneralizedAlpha(GeneralizedAlphaSettings(projectVelocityAcceleration=False), NewtonSettings(), engine="numpy")
+    exact = GeneralizedAlpha(GeneralizedAlphaSettings(), NewtonSettings(useModifiedNewton=False), engine="numpy")
+    compiled = GeneralizedAlpha(GeneralizedAlphaSettings(projectionRefinementSweeps=sweeps), NewtonSettings())
+    from fncf_exu.solvers import kernels
+    kd = problem.kernel_data()
+    h = 1e-4
+    q0, v0 = problem.initial_coordinates(0.0)
+    state = off.initial_state(problem, 0.0, q0, v0)
+    worst = {"v": 0.0, "a": 0.0, "violation_v_before": 0.0}
+    for k in range(1, 3001):
+        t1 = k * h
+        state = off.step(problem, state, h, k, t1=t1)     # unprojected: the largest violations
+        if k % (3000 // n_states):
+            continue
+        c_acc = (1 - off.alpha_f) / (1 - off.alpha_m)
+        v_e, a_e, _, _ = exact.project_state(problem, t1, state.q, state.v, state.a, state.acc, state.lam, c_acc)
+        v, a, acc, lam = (np.array(x, dtype=float) for x in (state.v, state.a, state.acc, state.lam))
+        Pc, Pq, frame = compiled.projection_columns(problem, t1, state.q)
+        w, dw = problem.drive_rates(t1)
+        kernels.project_state(state.q, v, a, acc, lam, Pc, Pq, frame, problem.drive_angle(t1), w, dw, c_acc, kd.d, kd.r,
+                              kd.L, kd.ma, kd.pairs, kd.n_pin, kd.has_drive, kd.px, kd.py, sweeps)
+        worst["v"] = max(worst["v"], np.max(np.abs(v - v_e)) / np.max(np.abs(v_e)))
+        worst["a"] = max(worst["a"], np.max(np.abs(a - a_e)) / np.max(np.abs(a_e)))
+        g = problem.jacobians(t1, state.q, state.lam)[1] @ state.v + problem.constraint_rate_term(t1, state.q)
+        worst["violation_v_before"] = max(worst["violation_v_before"], np.max(np.abs(g)) / np.max(np.abs(state.v)))
+    return worst
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--repeats", type=int, default=7)
+    p.add_argument("--sweeps", type=int, default=2)
+    p.add_argument("--no-multipliers", action="store_true", help="projectMultipliers = False")
+    p.add_argument("--out", default="out")
+    args = p.parse_args(argv)
+    import fncf_exu as fx
+    from fncf_exu.app.run import relative_rms
+    from fncf_exu.solvers.kernels import warm_up
+    warm_up()
+    model = fx.rotor_modal_model(50)
+    run(model, True, args.sweeps)                         # compile/load, not timed
+    walls = {True: [], False: []}
+    results = {}
+    for rep in range(args.repeats):
+        for project in ((True, False) if rep % 2 else (False, True)):
+            r = run(model, project, args.sweeps, multipliers=not args.no_multipliers)
+            walls[project].append(r.info["wall_time_s"])
+            results[project] = r
+    ratios = [a / b for a, b in zip(walls[True], walls[False])]
+    change = relative_rms(results[True].arrays()["sensor_values"][:, 0], results[False].arrays()["sensor_values"][:, 0])
+    accuracy = projection_accuracy(model, args.sweeps)
+    summary = {
+        "case": "rotor-cyclic, 50 modes, compact, dt 1e-4, 1 s, fixed basis",
+        "wall_on_s": float(np.median(walls[True])), "wall_off_s": float(np.median(walls[False])),
+        "median_ratio": float(np.median(ratios)), "ratios": [round(x, 4) for x in ratios],
+        "extra_cost_percent": 100 * (float(np.median(ratios)) - 1),
+        "probe_relative_rms_change": change,
+        "newton_iterations_on": results[True].info["newton_iterations"],
+        "newton_iterations_off": results[False].info["newton_iterations"],
+        "projection_factorizations": results[True].info.get("projection_factorizations"),
+        "compiled_vs_exact_projection": accuracy, "sweeps": args.sweeps, "multipliers": not args.no_multipliers,
+    }
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_projection.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+
+
+if __name__ == "__main__":
+    main()
