@@ -106,6 +106,23 @@ def spectral_radius(model, form, rpm, rho_inf, dt, project=True):
     return float(np.max(np.abs(np.linalg.eigvals(J))))
 
 
+def spectral_radius_3d_split(model, rpm, rho_inf, dt, project=True):
+    """3d form: (radius of the in-plane block, radius of the out-of-plane block). By the z → −z symmetry
+    of a planar body the map does not couple t_z, A[2,0:2], A[0:2,2] (and their γ entries) to the rest."""
+    solver, problem, state = steady_spin_problem(model, "3d", rpm, rho_inf, dt, project)
+    J = one_step_jacobian(solver, problem, state, dt)
+    lay, nq = problem.lay, state.q.size
+    out = np.zeros(nq, dtype=bool)
+    out[lay.t[2]] = True
+    blocks = [lay.rho] + [lay.gamma[9 * k:9 * k + 9] for k in range(lay.ma)]
+    for b in blocks:                      # vec(A) column-major: entries 2, 5 (z of columns 0, 1), 6, 7 (x, y of column 2)
+        out[b[[2, 5, 6, 7]]] = True
+    sel = np.tile(out, 4)
+    assert np.max(np.abs(J[np.ix_(sel, ~sel)])) < 1e-12 and np.max(np.abs(J[np.ix_(~sel, sel)])) < 1e-12
+    radius = lambda S: float(np.max(np.abs(np.linalg.eigvals(J[np.ix_(S, S)]))))
+    return radius(~sel), radius(sel)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="coarse grid")
@@ -118,7 +135,7 @@ def main(argv=None):
     import fncf_exu as fx
     full = fx.rotor_modal_model(max(args.modes))
     if args.quick:
-        rpms = [100, 1000, 5000, 20000]
+        rpms = [100, 1000, 5000, 10000, 15000, 20000]
         rhos = [0.0, 0.5, 0.9, 0.99, 1.0]
     else:
         rpms = [100, 200, 500, 1000, 2000, 4000, 6000, 8000, 10000, 12500, 15000, 20000]

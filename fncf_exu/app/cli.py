@@ -12,7 +12,7 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png")
-    run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum"])
+    run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum", "rotor-spin"])
     run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"])
     run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"])
     run.add_argument("--modes", type=int, default=50)
@@ -37,6 +37,8 @@ def _parser():
                      help="write DIR/checkpoint.npz every this many seconds of simulated time")
     run.add_argument("--resume", action="store_true",
                      help="continue the run in --out DIR from its last checkpoint, with its saved options")
+    run.add_argument("--rpm", type=float, default=1000.0,
+                     help="rotor-spin: final spin, reached from rest by a C² ramp over 0.1 s; no load")
     run.add_argument("--dt", type=float, default=1e-4)
     run.add_argument("--t-end", type=float, default=1.0)
     run.add_argument("--spectral-radius", type=float, default=0.9)
@@ -72,11 +74,11 @@ def _run(args):
                          reference=not args.no_reference, rerun=not args.no_rerun,
                          exaggeration=args.exaggeration, dem_dt=args.dem_dt, seed=args.seed,
                          scene_rate=args.scene_rate, checkpoint_every=args.checkpoint_every,
-                         progress=not args.quiet)
+                         progress=not args.quiet, rpm=args.rpm)
     _, summary = run(options, args.out, resume=args.resume)
     keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
             "max_constraint_residual", "probe_deflection_max", "probe_error_vs_fixed", "reference_wall_time_s",
-            "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts")
+            "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts", "steady_deflection_m")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
     files = [f for f in ("result.npz", "summary.json", "deflection.png", "figure2.png", "recording.rrd",
                          "contact_force.npz", "scene.png")

@@ -10,7 +10,8 @@ from fncf_exu.solvers.basis import DEFAULT_DWELL_PERIODS, DEFAULT_HYSTERESIS, DE
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
-SCENARIOS = ("rotor-cyclic", "rotor-drum")
+SCENARIOS = ("rotor-cyclic", "rotor-drum", "rotor-spin")
+SPIN_RAMP_S = 0.1     # rotor-spin: C² ramp from rest over this time, then constant
 
 
 @dataclass
@@ -37,6 +38,7 @@ class RunOptions:
     seed: int = 0
     checkpoint_every: float = 0.0   # seconds of simulated time; checkpoints go to DIR/checkpoint.npz
     progress: bool = True
+    rpm: float = 1000.0             # rotor-spin: the final spin
 
     def validate(self):
         if self.scenario not in SCENARIOS:
@@ -56,6 +58,10 @@ class RunOptions:
             raise SettingsError(f"exaggeration must be finite and > 0, got {self.exaggeration!r}")
         if not (np.isfinite(self.scene_rate) and self.scene_rate > 0):
             raise SettingsError(f"scene_rate must be finite and > 0, got {self.scene_rate!r}")
+        if self.scenario == "rotor-spin" and not (np.isfinite(self.rpm) and self.rpm >= 0):
+            raise SettingsError(f"rpm must be finite and >= 0, got {self.rpm!r}")
+        if self.scenario == "rotor-spin" and not self.t_end > SPIN_RAMP_S:
+            raise SettingsError(f"rotor-spin needs t_end > the {SPIN_RAMP_S} s ramp, got {self.t_end!r}")
         self.make_basis()
 
     def make_basis(self):
@@ -140,6 +146,12 @@ def run(options, out_dir=None, resume=False):
 
         def make_system(form):
             return rotor_drum_system(model, history, form)
+    elif options.scenario == "rotor-spin":
+        from fncf_exu.rotor.drive import SmoothRotorDrive
+        spin = SmoothRotorDrive(omega_max=options.rpm * 2 * np.pi / 60, t_start=0.0, t_full=SPIN_RAMP_S)
+
+        def make_system(form):
+            return rotor_cyclic_system(model, form, drive=spin, loads=[])
     else:
         def make_system(form):
             return rotor_cyclic_system(model, form)
@@ -206,6 +218,9 @@ def run(options, out_dir=None, resume=False):
         **(_drum_summary(history, info) if history is not None else {}),
         "versions": versions(),
     }
+    if options.scenario == "rotor-spin":
+        summary["rpm"] = options.rpm
+        summary["steady_deflection_m"] = _steady_deflection(arrays, options.t_end)
     if error is not None:
         summary["error"] = str(error)
     exaggeration = _exaggeration(options.exaggeration, summary["probe_deflection_max"])
@@ -257,6 +272,15 @@ def _drum_summary(history, info):
             "structure_wall_time_s": structure, "mean_contacts": float(np.mean(history.n_contacts)),
             "dem_steps": history.dem_steps,
             "wall_time_s": structure + history.dem_wall_time_s + history.coupling_wall_time_s}
+
+
+def _steady_deflection(arrays, t_end):
+    """Body-frame probe deflection vector averaged over the last 10 % of the run (None if not reached)."""
+    t = arrays["t"]
+    last = t >= 0.9 * t_end
+    if not t.size or t[-1] < t_end * (1 - 1e-9) or not last.any():
+        return None
+    return [float(x) for x in arrays["probe_deflection"][last].mean(axis=0)]
 
 
 def _nanmax(x):

@@ -249,6 +249,49 @@ def run_exudyn_ffrf(model, drive, loads, probe_node, dt, t_end, spectral_radius=
     }
 
 
+def run_exudyn_ffrf_free_spin(model, omega0, dt, t_end, spectral_radius=0.9, newton_relative_tolerance=1e-10,
+                              initial_modal_coordinates=None):
+    """Exudyn's FFRF body (rigid node with Euler parameters) pinned at its origin, free to turn, starting
+    at ω_z = ``omega0`` (and modal coordinates ``initial_modal_coordinates``) with no load.
+    Returns {'t', 'omega_z' (N,), 'wall_time_s'} on t = dt … t_end."""
+    steps = _check_inputs(model, [], 0, dt, t_end, spectral_radius, newton_relative_tolerance)
+    if not np.isfinite(omega0):
+        raise SettingsError(f"omega0 must be finite, got {omega0!r}")
+    import exudyn as exu
+    import exudyn.itemInterface as eii
+    from exudyn.FEM import FEMinterface, ObjectFFRFreducedOrderInterface
+    pos, M3, K3, Phi3 = _embed_3d(model)
+    fem = FEMinterface()
+    fem.nodes = {'Position': pos}
+    fem.massMatrix, fem.stiffnessMatrix = M3, K3
+    fem.modeBasis = {'matrix': Phi3, 'type': 'NormalModes'}
+    fem.eigenValues = model.omega ** 2
+    fem.surface = [{'Name': 'body', 'Trigs': np.asarray(model.triangles, dtype=int)}]
+    cms = ObjectFFRFreducedOrderInterface(fem)            # default rigid node: Euler parameters
+    SC = exu.SystemContainer()
+    mbs = SC.AddSystem()
+    body = cms.AddObjectFFRFreducedOrder(mbs, positionRef=[0.0, 0.0, 0.0], initialVelocity=[0.0, 0.0, 0.0],
+                                         initialAngularVelocity=[0.0, 0.0, float(omega0)])
+    n_rigid = body['nRigidBody']
+    if initial_modal_coordinates is not None:
+        mbs.SetNodeParameter(body['nGenericODE2'], 'initialCoordinates',
+                             np.asarray(initial_modal_coordinates, dtype=float).tolist())
+    ground = mbs.AddNode(eii.NodePointGround(referenceCoordinates=[0.0, 0.0, 0.0]))
+    m_ground = mbs.AddMarker(eii.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
+    for coordinate in range(3):                           # the pin; rotation free
+        m_node = mbs.AddMarker(eii.MarkerNodeCoordinate(nodeNumber=n_rigid, coordinate=coordinate))
+        mbs.AddObject(eii.CoordinateConstraint(markerNumbers=[m_ground, m_node]))
+    sensor = mbs.AddSensor(eii.SensorNode(nodeNumber=n_rigid, outputVariableType=exu.OutputVariableType.AngularVelocity,
+                                          storeInternal=True, writeToFile=False))
+    mbs.Assemble()
+    settings = _exudyn_settings(exu, steps, dt, 0.0, spectral_radius, newton_relative_tolerance, False)
+    wall = _solve(exu, mbs, settings, False)
+    data = np.asarray(mbs.GetSensorStoredData(sensor))
+    t_grid = dt * np.arange(1, steps + 1)
+    keep = np.searchsorted(data[:, 0], t_grid - 0.25 * dt)
+    return {'t': t_grid, 'omega_z': data[keep, 3].copy(), 'wall_time_s': wall}
+
+
 def run_exudyn_fncf(mbs_fncf, simulation_settings, newton_relative_tolerance=1e-10, verbose=False):
     """The FNCF body of an assembled :class:`fncf_exu.system.MainSystem`, same form, modes, drive and
     loads, registered into a real Exudyn mbs and solved by Exudyn's generalized-α.

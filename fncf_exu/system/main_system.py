@@ -82,6 +82,8 @@ class ObjectFNCF:
     form: str = "auto"
     initialModalCoordinates: np.ndarray = None      # δ(0), all modes
     initialModalVelocities: np.ndarray = None       # δ̇(0)
+    initialVelocity: np.ndarray = None              # q̇_t(0) of the reference point (d,)
+    initialAngularVelocity: np.ndarray = None       # ω(0) (3,), global; planar forms: only ω_z. Needs no drive.
 
 
 @dataclass(eq=False)
@@ -452,14 +454,36 @@ class AssembledProblem:
         body, lay, spec = self.body, self.lay, self.body.spec
         theta = self.mbs.drive.angle(t) if self.mbs.drive else 0.0
         omega = self.mbs.drive.angular_velocity(t) if self.mbs.drive else 0.0
+        obj = self.mbs.objects[0]
+        w0 = None if obj.initialAngularVelocity is None else np.asarray(obj.initialAngularVelocity, dtype=float)
+        if w0 is not None:
+            if w0.shape != (3,) or not np.all(np.isfinite(w0)):
+                raise SettingsError(f"initialAngularVelocity must be a finite 3-vector, got {obj.initialAngularVelocity!r}")
+            if self.mbs.drive is not None:
+                raise SettingsError("initialAngularVelocity conflicts with a PrescribedRotation (the drive sets ω)")
+            if spec.name != "3d" and np.any(w0[:2] != 0.0):
+                raise SettingsError(f"a planar form spins about z only; initialAngularVelocity {w0.tolist()} "
+                                    f"needs form '3d'")
+            omega = float(w0[2])
         delta = np.zeros(lay.ma) if delta is None else np.asarray(delta, dtype=float)[lay.active_modes]
         delta_dot = np.zeros(lay.ma) if delta_dot is None else np.asarray(delta_dot, float)[lay.active_modes]
         q = body.initial_coordinates(lay, theta, delta)
         rho = spec.rho_of_angle(theta)
         rho_dot = omega * spec.rho_of_angle(theta + np.pi / 2) if spec.name == "compact" else \
             omega * _planar_rotation_rate(spec, theta)
+        if w0 is not None and spec.name == "3d":        # Ȧ = ω̃ A
+            A = spec.rotation(rho)
+            W = np.array([[0.0, -w0[2], w0[1]], [w0[2], 0.0, -w0[0]], [-w0[1], w0[0], 0.0]])
+            rho_dot = (W @ A).flatten(order="F")
         v = np.zeros(lay.nq)
         v[lay.rho] = rho_dot
+        if obj.initialVelocity is not None:
+            v0 = np.asarray(obj.initialVelocity, dtype=float)
+            if v0.shape != (body.d,) or not np.all(np.isfinite(v0)):
+                raise SettingsError(f"initialVelocity must be a finite {body.d}-vector, got {obj.initialVelocity!r}")
+            if self.mbs.pinned and np.any(v0 != 0.0):
+                raise SettingsError("initialVelocity conflicts with PinnedReference (the reference point is fixed)")
+            v[lay.t] = v0
         v[lay.delta] = delta_dot
         v[lay.gamma] = (np.outer(delta_dot, rho) + np.outer(delta, rho_dot)).ravel()
         return q, v
@@ -492,6 +516,7 @@ class Result:
         self.constraint_residual = np.full(n_steps, np.nan)
         self.completed = 0
         self.info = {}
+        self.final_state = None                   # (problem, State) after the last completed step
 
     def modal_energy_total(self, i):
         """Σ_k ½ δ̇_k² + ½ ω_k² δ_k² at recorded step i."""
@@ -567,6 +592,13 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     result.info = _info(solver, basis, time.perf_counter() - wall_start)
     result.info["resumed_from_step"] = start
     return result
+
+
+def angular_velocity_z(problem, state):
+    """ω_z of the body frame from (ρ, ρ̇): a₀ × ȧ₀ · e_z over the first column of A."""
+    L = problem.body.spec.column_length
+    rho, rho_d = state.q[problem.lay.rho], state.v[problem.lay.rho]
+    return float(rho[0] * rho_d[1] - rho[1] * rho_d[0]) if L >= 2 else float("nan")
 
 
 class Checkpoints:
@@ -646,6 +678,7 @@ def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, pr
             checkpoints.save(step, problem, state, result, basis)
         if progress and step % report_every == 0:
             progress(step, n_steps, state.t, time.perf_counter() - wall_start)
+    result.final_state = (problem, state)
 
 
 def _tabulate(mbs, times):
@@ -746,6 +779,7 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         else:
             what = f"Newton did not converge in {nt.maxIterations} iterations"
         raise solver._diverged(what, i + 1, times[i], [tuple(norms)], problem)
+    result.final_state = (problem, State(times[i - 1], q, v, a, acc, lam)) if i > 0 else None
     if tables.error is not None:
         raise tables.error
 

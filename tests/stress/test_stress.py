@@ -358,44 +358,81 @@ def test_1000rpm_vs_exudyn_ffrf_converges_in_dt_over_1s(model50, exudyn):
     assert diffs[1] <= 1e-2
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "PARTLY FIXED, root cause open (see the 10000 rpm test): a run that runs away now stops with "
-    "SolverDivergenceError once the deflection bound Σ|δ_k| max|φ_k| exceeds maximumDeflection (half the "
-    "body radius) or the constraints exceed newton.constraintTolerance = 1e-10, and partial_result keeps "
-    "only steps with |c| ≤ 1e-10; but the steps kept before the stop reach ~5–6 cm at the probe, ~200× "
-    "the steady deflection, which this test (≤ 3× the closed form) still rejects"))
-@pytest.mark.parametrize("modes, rpm, rho, t_end", [(10, 10000, 0.9, 0.3), (1, 1000, 0.99, 5.0), (1, 1000, 1.0, 5.0)])
-def test_runaway_spinning_run_fails_loudly(model50, modes, rpm, rho, t_end):
-    """A demanding user expects: either the run completes with constraints ≤ 1e-10 and a deflection
-    near the closed-form steady value, or it raises SolverDivergenceError at the step where it breaks."""
-    model = model50.truncated(modes)
-    result, err, drive = _steady_radial(model, rpm, t_end=t_end, rho=rho)
+def _spin_settings(dt, t_end, rho, project=True):
+    s = settings_for(dt, t_end, rho=rho)
+    s.timeIntegration.generalizedAlpha.projectVelocityAcceleration = project
+    return s
+
+
+def _bounded_spin(model, rpm, rho, t_end, project=True):
+    """Spin-up to ``rpm`` then steady, no load: (result, error, closed-form steady probe deflection)."""
+    drive = RotorDrive(omega_max=rpm * RPM, t_start=0.05, t_full=0.15)
+    result, err = solve(rotor_cyclic_system(model, drive=drive, loads=[]), _spin_settings(1e-4, t_end, rho, project))
+    pred, _ = spin_softened_static(model, drive.omega_max, PROBE_NODE)
+    return result, err, pred
+
+
+def _assert_bounded(result, err, pred, t_end):
+    assert err is None, err
     assert all_finite(result)
     a = result.arrays()
-    res = a["constraint_residual"]
-    pred, _ = spin_softened_static(model, drive.omega_max, PROBE_NODE)
-    # whatever was returned (complete or partial) must be honest
-    assert np.max(res) <= 1e-10, f"returned steps with constraint residual {np.max(res):.3e}"
+    assert result.completed == round(t_end / 1e-4)
+    assert np.max(a["constraint_residual"]) <= 1e-10
     assert np.linalg.norm(probe(a), axis=1).max() <= 3 * np.linalg.norm(pred)
-    if err is None:
-        assert result.completed == round(t_end / 1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (numerical instability): the FNCF rotor under prescribed steady rotation at 10000 rpm "
-    "(ω = 1047 rad/s, below the first critical speed ω_1 = 1916 rad/s, so physically stable) grows "
-    "exponentially with the default ρ∞ = 0.9 at dt = 1e-4 (e-folding ≈ 4 ms after the ramp; already "
-    "at 8000 rpm; 1 mode suffices; also ρ∞=0.99 at 1000 rpm). Stable with ρ∞ ≤ 0.5 or dt = 2.5e-5, and "
-    "Exudyn's FFRF body is stable at the same dt (steady |δ| = 2.574e-4 m)"))
-def test_10000rpm_steady_deflection_matches_closed_form(model50):
-    model = model50.truncated(10)
-    result, err, drive = _steady_radial(model, 10000)
-    assert err is None, err
+# Without the projection (SPEC §10) these grow exponentially: ρ∞ > 1 − 1.46 Ωh. Landed behaviour, 1 mode,
+# 1000 rpm, ρ∞ 0.99: stopped by the deflection bound at t = 0.8607 s; 10000 rpm, ρ∞ 0.9: e-folding ≈ 4 ms.
+HIGH_SPIN = [(1, 1000, 0.99, 1.2), (1, 1000, 1.0, 1.2), (10, 1000, 0.99, 1.2), (10, 1000, 1.0, 1.2),
+             (1, 8000, 0.9, 0.4), (10, 8000, 0.9, 0.4), (1, 10000, 0.9, 0.4), (10, 10000, 0.9, 0.4)]
+
+
+@pytest.mark.parametrize("modes, rpm, rho, t_end", HIGH_SPIN)
+def test_high_spin_stays_bounded(model50, modes, rpm, rho, t_end):
+    """Completes with constraints ≤ 1e-10 and the probe within 3× the closed-form steady deflection; the
+    same run with the fix switched off diverges (so this variant would fail without it)."""
+    model = model50.truncated(modes)
+    result, err, pred = _bounded_spin(model, rpm, rho, t_end)
+    _assert_bounded(result, err, pred, t_end)
+    if modes == 1:
+        result, err, _ = _bounded_spin(model, rpm, rho, t_end, project=False)
+        assert err is not None and "maximumDeflection" in str(err), err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("modes, rpm, rho", [(m, rpm, rho) for m, rpm, rho, _ in HIGH_SPIN])
+def test_high_spin_stays_bounded_5s(model50, modes, rpm, rho):
+    model = model50.truncated(modes)
+    result, err, pred = _bounded_spin(model, rpm, rho, 5.0)
+    _assert_bounded(result, err, pred, 5.0)
     a = result.arrays()
-    radial = model.nodes[PROBE_NODE] / np.linalg.norm(model.nodes[PROBE_NODE])
-    pred, _ = spin_softened_static(model, drive.omega_max, PROBE_NODE)
-    steady = probe(a)[a["t"] > 0.2].mean(axis=0) @ radial
-    assert steady == pytest.approx(pred @ radial, rel=1e-2)
+    last = probe(a)[a["t"] > 4.5].mean(axis=0)
+    print(f"\n{modes} modes {rpm} rpm ρ∞={rho}, 5 s: max |δ| {np.linalg.norm(probe(a), axis=1).max():.4e}, "
+          f"steady {np.linalg.norm(last):.6e} (closed form {np.linalg.norm(pred):.6e})")
+
+
+def test_10000rpm_steady_deflection_matches_closed_form_and_exudyn(model50, exudyn):
+    """`fncf-exu run rotor-spin --rpm 10000 --modes 10 --t-end 0.5`: the steady body-frame probe deflection
+    (mean over the last 10 %) matches the closed form δ = ω²(Ω² − ω²)⁻¹ΦᵀMX to ≤ 2e-3 and Exudyn's FFRF
+    body (same smooth drive, ρ∞, dt) to ≤ 2e-3 (relative, vector norm)."""
+    from fncf_exu.app.run import RunOptions, run
+    from fncf_exu.bridges.exudyn import run_exudyn_ffrf
+    from fncf_exu.rotor.drive import SmoothRotorDrive
+    model = model50.truncated(10)
+    options = RunOptions(scenario="rotor-spin", rpm=10000, modes=10, t_end=0.5, rerun=False, progress=False)
+    _, summary = run(options)
+    ours = np.array(summary["steady_deflection_m"])
+    assert summary["max_constraint_residual"] <= 1e-10
+    pred, _ = spin_softened_static(model, 10000 * RPM, PROBE_NODE)
+    drive = SmoothRotorDrive(omega_max=10000 * RPM, t_start=0.0, t_full=0.1)
+    ref = run_exudyn_ffrf(model, drive, [], PROBE_NODE, 1e-4, 0.5, spectral_radius=0.9)
+    exu = ref["probe_deflection"][ref["t"] >= 0.45].mean(axis=0)
+    vs_closed = np.linalg.norm(ours - pred) / np.linalg.norm(pred)
+    vs_exudyn = np.linalg.norm(ours - exu) / np.linalg.norm(exu)
+    print(f"\n10000 rpm steady deflection {ours} m: vs closed form {vs_closed:.2e}, vs Exudyn FFRF {vs_exudyn:.2e} "
+          f"(Exudyn vs closed form {np.linalg.norm(exu - pred) / np.linalg.norm(pred):.2e})")
+    assert vs_closed <= 2e-3
+    assert vs_exudyn <= 2e-3
 
 
 # ---- 5. impulsive loads -----------------------------------------------------------------------
