@@ -57,8 +57,13 @@ def table(model, rpms, rhos, dt, t_end, exudyn=True):
             off, _ = fncf_free_spin(model, rpm, rho, dt, t_end, project=False)
             row = dict(rpm=rpm, rho_inf=rho, loss_fncf=1 - on / w0, loss_fncf_landed=1 - off / w0)
             if exudyn:
-                ref = run_exudyn_ffrf_free_spin(model, w0, dt, t_end, rho, initial_modal_coordinates=steady_deflection(model, w0))
-                row["loss_exudyn_ffrf"] = float(1 - ref["omega_z"][-1] / w0)
+                from fncf_exu.errors import SolverDivergenceError
+                try:
+                    ref = run_exudyn_ffrf_free_spin(model, w0, dt, t_end, rho,
+                                                    initial_modal_coordinates=steady_deflection(model, w0))
+                    row["loss_exudyn_ffrf"] = float(1 - ref["omega_z"][-1] / w0)
+                except SolverDivergenceError:        # Exudyn's own Newton gives up
+                    row["loss_exudyn_ffrf"] = float("nan")
             rows.append(row)
             print(row, flush=True)
     return rows
@@ -71,7 +76,7 @@ def markdown(rows, modes, dt, t_end):
     for r in rows:
         lines.append(f"| {r['rpm']:g} | {r['rho_inf']:g} | {r['loss_fncf']:.2e} | {r['loss_fncf_landed']:.2e} | "
                      f"{r.get('loss_exudyn_ffrf', float('nan')):.2e} |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines).replace("nan", "diverged") + "\n"
 
 
 def main(argv=None):
