@@ -11,6 +11,7 @@ import numpy as np
 from fncf_exu.errors import SettingsError
 from fncf_exu.fem.modal import Material, free_free_modes
 from fncf_exu.fem.shapes import edge_nodes, nearest_node, rectangle_mesh
+from fncf_exu.items.ramp_drive import RampDrive
 
 POLYAMIDE = Material(E=2.5e9, nu=0.39, rho=1140.0, thickness=0.020)
 STEEL_ROD = Material(E=2.06e11, nu=0.3, rho=7800.0, thickness=0.008)
@@ -82,39 +83,9 @@ class PendulumFlexible:
         return self.beam.tip_node(mesh)
 
 
-@dataclass(frozen=True)
-class SmoothRampDrive:
-    """Crank angle: rest, then ω rises from 0 to ``omega`` over ``t_ramp`` along the quintic
-    smoothstep s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ (ω, ω̇ and ω̈ continuous: a C² ramp), then constant."""
-    omega: float = 150.0
-    t_ramp: float = 0.1
-
-    def __post_init__(self):
-        if not (np.isfinite(self.omega) and np.isfinite(self.t_ramp) and self.t_ramp > 0):
-            raise SettingsError(f"drive needs finite omega and t_ramp > 0, got omega={self.omega!r}, "
-                                f"t_ramp={self.t_ramp!r}")
-
-    def angle(self, t):
-        if t <= 0:
-            return 0.0
-        if t < self.t_ramp:
-            tau = t / self.t_ramp
-            return self.omega * self.t_ramp * tau ** 4 * (2.5 - 3.0 * tau + tau ** 2)
-        return self.omega * (0.5 * self.t_ramp + (t - self.t_ramp))
-
-    def angular_velocity(self, t):
-        if t <= 0:
-            return 0.0
-        if t < self.t_ramp:
-            tau = t / self.t_ramp
-            return self.omega * tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
-        return self.omega
-
-    def angular_acceleration(self, t):
-        if t <= 0 or t >= self.t_ramp:
-            return 0.0
-        tau = t / self.t_ramp
-        return self.omega / self.t_ramp * 30.0 * tau ** 2 * (1.0 - tau) ** 2
+def SmoothRampDrive(omega=150.0, t_ramp=0.1):
+    """Crank angle: ω rises from 0 to ``omega`` over ``t_ramp`` along the quintic smoothstep (C²), then constant."""
+    return RampDrive(omega, 0.0, t_ramp, profile="smooth")
 
 
 @dataclass(frozen=True)
@@ -126,7 +97,7 @@ class SliderCrankFlexible:
     crank_mass: float = 0.5
     slider_mass: float = 0.25
     rod: FlexibleBeam = FlexibleBeam(0.30, 0.008, 150, 4, STEEL_ROD, 8)
-    drive: SmoothRampDrive = SmoothRampDrive()
+    drive: RampDrive = SmoothRampDrive()
     t_end: float = 0.5
 
     @property

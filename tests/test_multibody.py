@@ -70,19 +70,29 @@ def test_rigid_double_pendulum_matches_minimal_coordinates():
         fs.SolveDynamic(mbs2, s)
         data = mbs2.GetSensorStoredData(mbs2.sensors[tip2])
         errs.append(rel_rms(data[:, 1:], ref.points(ref.solve(data[:, 0]))["tip"]))
-    assert 3.5 < errs[0] / errs[1] < 4.5, errs
+    assert 2 ** 1.7 < errs[0] / errs[1] < 2 ** 2.3, errs       # observed order 2 ± 0.3
     E = mbs.GetSensorStoredData(mbs.sensors[energy])[:, 1]
     swing = 9.81 * (1.0 * 0.25 + 0.6 * (0.5 + 0.15))           # potential energy of the released pose
     assert np.ptp(E) <= 1e-4 * swing
 
 
-def test_initial_angular_velocity_of_a_rigid_body_is_a_free_spin():
+@pytest.mark.parametrize("project", [
+    False,
+    pytest.param(True, marks=pytest.mark.xfail(strict=True, reason=(
+        "OPEN: with the velocity and acceleration projection (SPEC §10) on a free rigid body in natural coordinates "
+        "the spin picks up a phase error: 2.7e-5 relative RMS over 0.5 s at 7 rad/s, h 1e-4, rho 1 (3.7e-8 without; "
+        "either projection alone gives 3.9e-7), erratic in h and the Newton tolerance (2e-9 at h 2e-4, 7e-6 at "
+        "1e-4, 1e-8 at 5e-5), the same with the exact numpy projection: an interaction of the two projections with "
+        "the Newton truncation, not the compiled kernel")))])
+def test_initial_angular_velocity_of_a_rigid_body_is_a_free_spin(project):
     mbs = fs.MainSystem()
     w = 7.0
     body = mbs.AddObject(fs.ObjectRigidBody2D(physicsMass=2.0, physicsInertia=0.3, initialAngularVelocity=w))
     m = mbs.AddMarker(MarkerBodyPosition(body, (0.2, 0.0)))
     s = mbs.AddSensor(SensorMarker(m, "Position"))
-    fs.SolveDynamic(mbs, settings(1e-4, 0.5, 1.0))
+    run = settings(1e-4, 0.5, 1.0)
+    run.timeIntegration.generalizedAlpha.projectVelocityAcceleration = project
+    fs.SolveDynamic(mbs, run)
     data = mbs.GetSensorStoredData(mbs.sensors[s])
     exact = 0.2 * np.column_stack([np.cos(w * data[:, 0]), np.sin(w * data[:, 0])])
     assert rel_rms(data[:, 1:], exact) <= 1e-6

@@ -1,7 +1,8 @@
 """The rotor cases through the multibody core reproduce the landed single-body code (commit in the data file)
 to 1e-10 relative RMS in the probe deflection: undamped, fixed and variable basis, rotor-cyclic 1 s and
-rotor-drum 0.4 s (seed 0; the contact history is stored with the data so every machine replays the same loads).
-Data: tools/make_regression_data.py."""
+rotor-drum 0.4 s (seed 0; the contact history is stored with the data so every machine replays the same loads),
+with the landed scheme (no velocity/acceleration projection); with the projection of SPEC §10 (the default)
+the fixed-basis runs move by at most 1e-6. Data: tools/make_regression_data.py."""
 from pathlib import Path
 
 import numpy as np
@@ -23,16 +24,22 @@ def _history():
                           force_body=z)
 
 
-@pytest.mark.parametrize("name", ["cyclic_fixed", "cyclic_variable", "drum_fixed", "drum_variable"])
-def test_rotor_cases_reproduce_landed_code(rotor50, name):
+CASES = [(name, False, 1e-10) for name in ("cyclic_fixed", "cyclic_variable", "drum_fixed", "drum_variable")] + \
+    [(name, True, 1e-6) for name in ("cyclic_fixed", "drum_fixed")]   # a variable basis switches modes at
+#   thresholds, so a 1e-6 change can move a switch by a step: its projected runs are checked against the fixed basis
+
+
+@pytest.mark.parametrize("name, project, tolerance", CASES)
+def test_rotor_cases_reproduce_landed_code(rotor50, name, project, tolerance):
     scenario, basis = name.split("_")
     mbs = rotor_cyclic_system(rotor50) if scenario == "cyclic" else rotor_drum_system(rotor50, _history())
     t_end = 1.0 if scenario == "cyclic" else float(DATA["drum_t"][-1])
     settings = time_step_settings(1e-4, round(t_end, 10))
+    settings.timeIntegration.generalizedAlpha.projectVelocityAcceleration = project
     result = SolveDynamic(mbs, settings,
                           basis=VariableBasis(50, threshold_rel=DEFAULT_THRESHOLD_REL) if basis == "variable" else None)
     probe = result.arrays()["sensor_values"][:, 0, :][EVERY - 1::EVERY]
     ref = DATA[name]
     assert probe.shape == ref.shape
     err = np.sqrt(np.mean(np.sum((probe - ref) ** 2, axis=1))) / np.max(np.linalg.norm(ref, axis=1))
-    assert err <= 1e-10, f"{name}: relative RMS {err:.3e} against the landed code"
+    assert err <= tolerance, f"{name}: relative RMS {err:.3e} against the landed code"

@@ -18,7 +18,8 @@ def _parser():
 
     run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png",
                          formatter_class=fmt, allow_abbrev=False)
-    run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum", "pendulum-flexible", "slider-crank-flexible"])
+    run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum", "rotor-spin", "pendulum-flexible",
+                                          "slider-crank-flexible"])
     run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"],
                      help="this package's solver, the FNCF body inside Exudyn, or Exudyn's FFRF body")
     run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"],
@@ -54,6 +55,8 @@ def _parser():
                      help="write DIR/checkpoint.npz every this many seconds of simulated time [s] (0: never)")
     run.add_argument("--resume", action="store_true",
                      help="continue the run in --out DIR from its last checkpoint, with its saved options")
+    run.add_argument("--rpm", type=float, default=1000.0,
+                     help="rotor-spin: final spin [rev/min], reached from rest by a C² ramp over 0.1 s; no load")
     run.add_argument("--dt", type=float, default=1e-4, help="time step [s]")
     run.add_argument("--t-end", type=float, default=1.0, help="end time [s]")
     run.add_argument("--spectral-radius", type=float, default=0.9,
@@ -140,7 +143,7 @@ def _run(args, given):
                          scene_rate=args.scene_rate, checkpoint_every=args.checkpoint_every,
                          progress=not args.quiet, material=args.material, damping_ratio=args.damping_ratio,
                          rayleigh=None if args.rayleigh is None else tuple(args.rayleigh),
-                         initial_state=args.initial_state, drive=args.drive)
+                         initial_state=args.initial_state, drive=args.drive, rpm=args.rpm)
     fields = {_RENAMED.get(d, d) for d in given} - _NOT_OPTIONS
     if args.resume:
         ignored = sorted(fields - {"progress"})
@@ -154,7 +157,7 @@ def _run(args, given):
     _, summary = run(options, args.out, resume=args.resume)
     keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
             "max_constraint_residual", "probe_deflection_max_m", "probe_error_vs_fixed", "reference_wall_time_s",
-            "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts")
+            "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts", "steady_deflection_m")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
     if summary.get("scene_exaggeration_note"):
         print(f"note: {summary['scene_exaggeration_note']}")

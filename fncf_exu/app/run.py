@@ -11,7 +11,8 @@ from fncf_exu.solvers.basis import DEFAULT_DWELL_PERIODS, DEFAULT_HYSTERESIS, DE
 from fncf_exu.errors import LoadError, MaterialError, SettingsError, SolverDivergenceError
 
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
-ROTOR_SCENARIOS = ("rotor-cyclic", "rotor-drum")
+ROTOR_SCENARIOS = ("rotor-cyclic", "rotor-drum", "rotor-spin")
+SPIN_RAMP_S = 0.1     # rotor-spin: C² ramp from rest over this time, then constant
 SCENARIOS = ROTOR_SCENARIOS + ("pendulum-flexible", "slider-crank-flexible")
 # Named materials (plane stress, SI: E [Pa], nu, rho [kg/m³], thickness [m]); polyamide is SPEC §1's rotor.
 MATERIALS = {"polyamide": (2.5e9, 0.39, 1140.0, 0.020), "steel": (210e9, 0.30, 7850.0, 0.020),
@@ -77,7 +78,8 @@ APPLIES = {
     "basis": (_rotor, "the rotor scenarios"),
     "material": (_rotor, "the rotor scenarios"),
     "initial_state": (_rotor, "the rotor scenarios"),
-    "drive": (_rotor, "the rotor scenarios"),
+    "drive": (lambda o: o.scenario in ("rotor-cyclic", "rotor-drum"), "rotor-cyclic and rotor-drum"),
+    "rpm": (lambda o: o.scenario == "rotor-spin", "rotor-spin"),
 }
 FLAGS = {"reference": "--no-reference", "rerun": "--no-rerun", "progress": "--quiet"}
 
@@ -116,6 +118,7 @@ class RunOptions:
     rayleigh: tuple = None          # (α, β): α + β ω_k² on the modal coordinates
     initial_state: str = "static"   # static: equilibrium of the t = 0 loads (SolveStatic); rest: δ = 0
     drive: str = "linear"           # ω ramp profile: linear or smooth (C²)
+    rpm: float = 1000.0             # rotor-spin: the final spin [rpm]
 
     def damping(self):
         """(ζ, (α, β) or None) of the run."""
@@ -160,6 +163,10 @@ class RunOptions:
         zeta, rayleigh = self.damping()
         modal_damping(np.ones(1), zeta, *(rayleigh or (0.0, 0.0)))
         self.make_drive()
+        if self.scenario == "rotor-spin" and not (np.isfinite(self.rpm) and self.rpm >= 0):
+            raise SettingsError(f"rpm must be finite and >= 0, got {self.rpm!r}")
+        if self.scenario == "rotor-spin" and not self.t_end > SPIN_RAMP_S:
+            raise SettingsError(f"rotor-spin needs t_end > the {SPIN_RAMP_S} s ramp, got {self.t_end!r}")
         self.make_basis()
 
     def make_basis(self):
@@ -262,6 +269,10 @@ def make_system(options, model, history=None, settings=None):
     body = dict(drive=options.make_drive(), damping_ratio=zeta, rayleigh=rayleigh)
     if options.scenario == "rotor-drum":
         mbs = rotor_drum_system(model, history, options.form, **body)
+    elif options.scenario == "rotor-spin":
+        from fncf_exu.rotor.drive import SmoothRotorDrive
+        body["drive"] = SmoothRotorDrive(omega_max=options.rpm * 2 * np.pi / 60, t_start=0.0, t_full=SPIN_RAMP_S)
+        mbs = rotor_cyclic_system(model, options.form, loads=[], **body)
     else:
         mbs = rotor_cyclic_system(model, options.form, **body)
     if options.initial_state == "static":
@@ -280,7 +291,8 @@ SUMMARY_UNITS = {
     "mean_active_modes": "1", "mean_contacts": "1", "spectral_radius": "1", "hysteresis": "1",
     "dwell_periods": "periods of each mode", "scene_exaggeration": "1 (deformation scale in the scene)",
     "material": "E [Pa], nu [1], rho [kg/m^3], thickness [m]",
-    "damping_ratio": "1 (modal ζ)", "rayleigh": "α [1/s], β [s]",
+    "damping_ratio": "1 (modal ζ)", "rayleigh": "α [1/s], β [s]", "rpm": "rev/min",
+    "steady_deflection_m": "m (body frame, x and y)",
 }
 
 
@@ -400,6 +412,9 @@ def _run_rotor(options, out_dir=None, resume=False):
         **(_drum_summary(dem_times, history, info) if history is not None else {}),
         "versions": versions(),
     }
+    if options.scenario == "rotor-spin":
+        summary["rpm"] = options.rpm
+        summary["steady_deflection_m"] = _steady_deflection(arrays, options.t_end)
     if error is not None:
         summary["error"] = str(error)
     from fncf_exu.rotor.mesher import RotorGeometry
@@ -498,6 +513,15 @@ def _drum_summary(times, history, info):
             "structure_wall_time_s": structure, "mean_contacts": float(np.mean(history.n_contacts)),
             "dem_steps": times["dem_steps"],
             "wall_time_s": structure + times["dem_wall_time_s"] + times["coupling_wall_time_s"]}
+
+
+def _steady_deflection(arrays, t_end):
+    """Body-frame probe deflection vector averaged over the last 10 % of the run (None if not reached)."""
+    t = arrays["t"]
+    last = t >= 0.9 * t_end
+    if not t.size or t[-1] < t_end * (1 - 1e-9) or not last.any():
+        return None
+    return [float(x) for x in arrays["probe_deflection"][last].mean(axis=0)]
 
 
 def _nanmax(x):

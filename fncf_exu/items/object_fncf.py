@@ -82,14 +82,13 @@ class ObjectFNCF:
                                                                                  "initialModalCoordinates")
         delta_dot = np.zeros(m) if self.initialModalVelocities is None else _vector(self.initialModalVelocities, m,
                                                                                     "initialModalVelocities")
-        theta, w = float(self.referenceRotation), float(self.initialAngularVelocity)
+        theta = float(self.referenceRotation)
         q = body.initial_coordinates(lay, theta, delta)
-        rho = spec.rho_of_angle(theta)
-        rho_dot = w * _rotation_rate(spec, theta)
-        v = np.zeros(lay.nq)
-        v[lay.rho] = rho_dot
-        v[lay.delta] = delta_dot
-        v[lay.gamma] = (np.outer(delta_dot, rho) + np.outer(delta, rho_dot)).ravel()
+        w = np.atleast_1d(np.asarray(self.initialAngularVelocity, dtype=float))
+        if w.size not in (1, 3) or not np.all(np.isfinite(w)) or (body.d == 2 and w.size == 3 and np.any(w[:2])):
+            raise SettingsError(f"initialAngularVelocity must be finite: a scalar about z (or [0, 0, ωz]) in a planar "
+                                f"scene, a 3-vector in 3D; got {self.initialAngularVelocity!r}")
+        v = body.initial_velocity(lay, q, None, w, delta_dot)
         if self.referencePosition is not None:
             q[lay.t] += _vector(self.referencePosition, body.d, "referencePosition", allow_shorter=True)
         if self.initialVelocity is not None:

@@ -56,6 +56,19 @@ class NewtonSettings:
 class GeneralizedAlphaSettings:
     spectralRadius: float = 0.9
     computeInitialAccelerations: bool = True
+    # SPEC §10: after each converged step, project q̇ onto C_q q̇ + c_t = 0 and (q̈, λ) onto c̈ = 0 in the mass
+    # metric, and rebuild the auxiliary acceleration from q̈. False: the plain index-3 scheme (unstable for
+    # ρ∞ > 1 − 1.46 Ω h when constraint directions turn), kept for comparison.
+    projectVelocityAcceleration: bool = True
+    projectionRefinementSweeps: int = 2     # extra sweeps with the cached (stale, rotated) inverse
+    projectMultipliers: bool = True         # also correct λ (M Δq̈ + C_qᵀ Δλ = 0)
+
+    def validate(self):
+        self.coefficients()
+        sweeps = self.projectionRefinementSweeps
+        if not (isinstance(sweeps, (int, np.integer)) and 0 <= sweeps <= 10):
+            raise SettingsError(f"generalizedAlpha.projectionRefinementSweeps must be an integer in [0, 10], "
+                                f"got {sweeps!r}")
 
     def coefficients(self):
         rho = self.spectralRadius
@@ -76,6 +89,7 @@ class SolverStatistics:
     jacobian_updates: int = 0
     factorizations: int = 0
     cache_hits: int = 0
+    projection_factorizations: int = 0
 
 
 class FactorizationCache:
@@ -194,7 +208,7 @@ class GeneralizedAlpha:
             self.stats.newton_iterations += 1
             if not np.isfinite(err):
                 raise self._diverged("Newton increment is not finite", step_index, t1, norms, problem)
-            if err <= 1.0:
+            if err <= 1.0 and norms[-1][1] <= 0.1 * self.newton.constraintTolerance:
                 break
             contraction = err / err_prev
             err_prev = err
@@ -215,11 +229,79 @@ class GeneralizedAlpha:
                                  f"newton.constraintTolerance={self.newton.constraintTolerance:g} (the solution "
                                  f"is running away)", step_index, t1, norms, problem)
         self.stats.steps += 1
+        if self.alpha_settings.projectVelocityAcceleration and problem.nc:
+            v, a, acc, lam = self.project_state(problem, t1, q, v, a, acc, lam, c_acc)
         return State(t1, q, v, a, acc, lam, residual)
 
     def h_of(self, beta_p):
         """The step size of a β'."""
         return np.sqrt((1 - self.alpha_m) / (self.beta * beta_p * (1 - self.alpha_f)))
+
+    # ---- the projection of SPEC §10 ------------------------------------------------------------------------
+    def project_state(self, problem, t1, q, v, a, acc, lam, c_acc):
+        """Mass-orthogonal projection of q̇ onto C_q q̇ + c_t = 0, then of (q̈, λ) onto c̈ = 0, with acc rebuilt
+        from the projected q̈ (acc = acc_base + c_acc q̈). Each solves [[M, C_qᵀ], [C_q, 0]] [Δx; μ] =
+        [0; −(C_q x + g)], so M Δq̈ + C_qᵀ Δλ = 0: the equations of motion keep their residual. Exact (the
+        reference path)."""
+        Cq = problem.jacobians(t1, q, np.zeros(problem.nc))[1]
+        nq, nc = q.size, Cq.shape[0]
+        A = np.zeros((nq + nc, nq + nc))
+        A[:nq, :nq], A[:nq, nq:], A[nq:, :nq] = problem.mass, Cq.T, Cq
+        self.stats.projection_factorizations += 1
+        lu = la.lu_factor(A, check_finite=False)
+        dv = la.lu_solve(lu, np.concatenate([np.zeros(nq), -problem.velocity_constraint_term(t1, q) - Cq @ v]),
+                         check_finite=False)[:nq]
+        v = v + dv
+        rhs = np.concatenate([np.zeros(nq), -problem.acceleration_constraint_term(t1, q, v) - Cq @ a])
+        sol = la.lu_solve(lu, rhs, check_finite=False)
+        da, dlam = sol[:nq], sol[nq:]
+        if not self.alpha_settings.projectMultipliers:
+            dlam = 0.0 * dlam
+        return v, a + da, acc + c_acc * da, lam + dlam
+
+    def projection_columns(self, problem, t1, q):
+        """(Pc, frame angle): the constraint columns [:, nq:] of [[M, C_qᵀ], [C_q, 0]]⁻¹, C-contiguous, for the
+        compiled projection. Like the iteration matrix: one per active set, the principal submatrix of a
+        full-set template, rotated by the kernel where the frame reuse holds."""
+        key = (problem.key, "projection-columns")
+        cached = self.cache.get(key)
+        if cached is not None:
+            return cached
+        nq = q.size
+        templates = self.__dict__.setdefault("_templates", {})
+        tkey = (problem.key[:2], "projection")
+        if tkey not in templates:
+            full = problem.full_problem()
+            x = np.zeros(full.nq + full.nc)
+            x[problem.unknown_index[:nq]] = q
+            q_full = x[:full.nq]
+            templates[tkey] = (self._projection_matrix(full, t1, q_full), full.frame_angle(q_full))
+        A_full, frame = templates[tkey]
+        S = problem.unknown_index
+        self.stats.projection_factorizations += 1
+        inverse = la.inv(A_full[np.ix_(S, S)], check_finite=False)
+        cached = (np.ascontiguousarray(inverse[:, nq:]), np.array([frame]))
+        self.cache.put(key, cached)
+        return cached
+
+    def projection_inverse(self, problem, t1, q):
+        """[[M, C_qᵀ], [C_q, 0]]⁻¹ at q, cached per active set; the kernel refines with it and rebuilds it
+        in place when it has gone stale."""
+        key = (problem.key, "projection-inverse")
+        cached = self.cache.get(key)
+        if cached is None:
+            self.stats.projection_factorizations += 1
+            cached = np.ascontiguousarray(la.inv(self._projection_matrix(problem, t1, q), check_finite=False))
+            self.cache.put(key, cached)
+        return cached
+
+    @staticmethod
+    def _projection_matrix(problem, t1, q):
+        Cq = problem.jacobians(t1, q, np.zeros(problem.nc))[1]
+        nq, nc = q.size, Cq.shape[0]
+        A = np.zeros((nq + nc, nq + nc))
+        A[:nq, :nq], A[:nq, nq:], A[nq:, :nq] = problem.mass, Cq.T, Cq
+        return A
 
     def beta_prime(self, h):
         return (1 - self.alpha_m) / (self.beta * h * h * (1 - self.alpha_f))
@@ -290,7 +372,7 @@ class GeneralizedAlpha:
             Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact)
             ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
             floats = np.array([h, c_acc, bt, beta_p, gm, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                               nt.modifiedNewtonContractivity, gm / (bt * h)])
+                               nt.modifiedNewtonContractivity, gm / (bt * h), 0.1 * nt.constraintTolerance])
             status, iterations, norms = kernels.newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv,
                                                             problem.group, problem._px, problem._py, ints, floats,
                                                             kernels.active_functions(F),
@@ -314,7 +396,10 @@ class GeneralizedAlpha:
             raise self._diverged(f"converged increments but constraint residual {residual:.3e} > "
                                  f"newton.constraintTolerance={nt.constraintTolerance:g} (the solution is running "
                                  f"away)", step_index, t1, [tuple(norms)], problem)
-        return State(t1, q, v_base + h * gm * acc, a, acc, lam, residual)
+        v = v_base + h * gm * acc
+        if self.alpha_settings.projectVelocityAcceleration and problem.nc:
+            v, a, acc, lam = self.project_state(problem, t1, q, v, a, acc, lam, c_acc)
+        return State(t1, q, v, a, acc, lam, residual)
 
     def _increment_error(self, dq, q, group):
         """Position-level increment per group (frame 0, flexible 1) against rtol·|q| + atol; ≤ 1 is converged."""

@@ -104,6 +104,178 @@ def iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J):
 
 
 @njit(cache=True)
+def _velocity_rows(q, v, F, F1, P, out):
+    """out = C_q(q) v + ∂c/∂t: the velocity-level constraints."""
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    cc_row, cc_coef, cc_fn = P[15], P[16], P[17]
+    out[:] = 0.0
+    for t in range(cq_row.size):
+        j, k = cq_j[t], cq_k[t]
+        out[cq_row[t]] += cq_coef[t] * (q[j] * v[k] + q[k] * v[j])
+    for t in range(cl_row.size):
+        j, f = cl_j[t], cl_fn[t]
+        out[cl_row[t]] += cl_coef[t] * (F[f] * v[j] + F1[f] * q[j])
+    for t in range(cc_row.size):
+        out[cc_row[t]] += cc_coef[t] * F1[cc_fn[t]]
+
+
+@njit(cache=True)
+def _acceleration_rows(q, v, a, F, F1, F2, P, out):
+    """out = c̈ = C_q q̈ + q̇ᵀH q̇ + 2 ∂C_q/∂t q̇ + ∂²c/∂t²: the acceleration-level constraints."""
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    cc_row, cc_coef, cc_fn = P[15], P[16], P[17]
+    out[:] = 0.0
+    for t in range(cq_row.size):
+        j, k = cq_j[t], cq_k[t]
+        out[cq_row[t]] += cq_coef[t] * (q[j] * a[k] + q[k] * a[j] + 2.0 * v[j] * v[k])
+    for t in range(cl_row.size):
+        j, f = cl_j[t], cl_fn[t]
+        out[cl_row[t]] += cl_coef[t] * (F[f] * a[j] + 2.0 * F1[f] * v[j] + F2[f] * q[j])
+    for t in range(cc_row.size):
+        out[cc_row[t]] += cc_coef[t] * F2[cc_fn[t]]
+
+
+@njit(cache=True)
+def projection_matrix(q, F, P, A):
+    """A = [[M, C_qᵀ], [C_q, 0]] at q, in place."""
+    M = P[0]
+    nq = q.size
+    A[:, :] = 0.0
+    A[:nq, :nq] = M
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    for t in range(cq_row.size):
+        r, j, k, cf = nq + cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
+        A[r, j] += cf * q[k]
+        A[r, k] += cf * q[j]
+        A[j, r] += cf * q[k]
+        A[k, r] += cf * q[j]
+    for t in range(cl_row.size):
+        r, j = nq + cl_row[t], cl_j[t]
+        cf = cl_coef[t] * F[cl_fn[t]]
+        A[r, j] += cf
+        A[j, r] += cf
+
+
+@njit(cache=True)
+def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, Pc, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
+                   with_lam, acc, c_acc, g, d):
+    """One mass-orthogonal projection: x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)], g the
+    velocity (g_of 0) or acceleration (g_of 1) constraints; at the acceleration level μ corrects λ and acc
+    follows q̈. Returns the last |g|∞ and whether the sweeps stagnated (a stale ``Pc``)."""
+    nq, nc = x.size, g.size
+    phi = np.arctan2(q[rot_s], q[rot_c]) - frame_p if rot_c >= 0 else 0.0
+    prev = np.inf
+    gmax = 0.0
+    for sweep in range(1 + sweeps):
+        if g_of == 0:
+            _velocity_rows(q, x, F, F1, P, g)
+        else:
+            _acceleration_rows(q, v, x, F, F1, F2, P, g)
+        gmax = 0.0
+        for i in range(nc):
+            gmax = max(gmax, abs(g[i]))
+        xmax = 0.0
+        for i in range(nq):
+            xmax = max(xmax, abs(x[i]))
+        if gmax <= 1e-15 * xmax:            # round-off: projected
+            return gmax, False
+        if sweep > 0 and gmax > 0.5 * prev:
+            return gmax, gmax > 1e-9 * xmax
+        prev = gmax
+        if phi != 0.0:
+            _rotate(g, cpx, cpy, -phi)
+        rows = nq + nc if g_of == 1 else nq
+        d[:rows] = -(Pc[:rows] @ g)
+        if phi != 0.0:
+            _rotate(d[:nq], qpx, qpy, phi)
+            if g_of == 1:
+                _rotate(d[nq:], cpx, cpy, phi)
+        for i in range(nq):
+            x[i] += d[i]
+        if g_of == 1:
+            for i in range(nq):
+                acc[i] += c_acc * d[i]
+            if with_lam:
+                for i in range(nc):
+                    lam[i] += d[nq + i]
+    return gmax, False
+
+
+@njit(cache=True)
+def _transpose_times(q, mu, F, P, out):
+    """out = C_q(q)ᵀ μ."""
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    out[:] = 0.0
+    for t in range(cq_row.size):
+        w = cq_coef[t] * mu[cq_row[t]]
+        out[cq_j[t]] += w * q[cq_k[t]]
+        out[cq_k[t]] += w * q[cq_j[t]]
+    for t in range(cl_row.size):
+        out[cl_j[t]] += cl_coef[t] * F[cl_fn[t]] * mu[cl_row[t]]
+
+
+@njit(cache=True)
+def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_lam, acc, c_acc, g, r, y,
+                           max_sweeps):
+    """The same projection without frame reuse: iterative refinement on the full residual of
+    [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)] with a possibly stale inverse, which converges to the exact
+    (mass-orthogonal) projection; a stale inverse that contracts too slowly is rebuilt at q, in place.
+    Returns the number of rebuilds."""
+    M = P[0]
+    nq, nc = x.size, g.size
+    if g_of == 0:
+        _velocity_rows(q, x, F, F1, P, g)
+    else:
+        _acceleration_rows(q, v, x, F, F1, F2, P, g)
+    xmax = 0.0
+    for i in range(nq):
+        xmax = max(xmax, abs(x[i]))
+    gmax = 0.0
+    for i in range(nc):
+        gmax = max(gmax, abs(g[i]))
+    if gmax <= 1e-15 * xmax:
+        return 0
+    x0 = x.copy()
+    mu = np.zeros(nc)
+    rebuilds = 0
+    prev = np.inf
+    for sweep in range(max_sweeps):
+        _transpose_times(q, mu, F, P, y[:nq])
+        r[:nq] = -(M @ (x - x0)) - y[:nq]
+        if g_of == 0:
+            _velocity_rows(q, x, F, F1, P, g)
+        else:
+            _acceleration_rows(q, v, x, F, F1, F2, P, g)
+        r[nq:] = -g
+        rmax = 0.0
+        for i in range(nq + nc):
+            rmax = max(rmax, abs(r[i]))
+        if rmax <= 1e-15 * (xmax + gmax):
+            break
+        if sweep > 0 and rmax > 0.1 * prev:
+            projection_matrix(q, F, P, A_work)      # stale: rebuild here and start over from x0
+            Ainv[:, :] = np.linalg.inv(A_work)
+            rebuilds += 1
+        prev = rmax
+        y[:] = Ainv @ r
+        for i in range(nq):
+            x[i] += y[i]
+        for i in range(nc):
+            mu[i] += y[nq + i]
+    if g_of == 1:
+        for i in range(nq):
+            acc[i] += c_acc * (x[i] - x0[i])
+        if with_lam:
+            for i in range(nc):
+                lam[i] += mu[i]
+    return rebuilds
+
+
+@njit(cache=True)
 def _rotate(x, px, py, phi):
     c, s = np.cos(phi), np.sin(phi)
     for i in range(px.size):
@@ -135,7 +307,8 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     """Modified Newton on (q̈, λ) from the guess (a, lam), in place. Returns (status, iterations, norms).
 
     ints = [rot_c, rot_s (positions of cos/sin of the rotating frame, -1: no frame reuse), max_iter, fresh]
-    floats = [h, c_acc, β, β', γ, frame angle of Jinv, rtol, atol, contractivity, γ' = γ/(βh)]
+    floats = [h, c_acc, β, β', γ, frame angle of Jinv, rtol, atol, contractivity, γ' = γ/(βh), constraint
+    tolerance of convergence (|c|∞ before the last increment)]
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
     the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
@@ -144,7 +317,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     """
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
-    rtol, atol, contractivity, gamma_p = floats[6], floats[7], floats[8], floats[9]
+    rtol, atol, contractivity, gamma_p, ctol = floats[6], floats[7], floats[8], floats[9], floats[10]
     nq = a.size
     n = nq + lam.size
     rhs, q, v, dx, res, c, norms = work
@@ -190,7 +363,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         norms[0], norms[1], norms[2] = rmax, gmax, err
         if not np.isfinite(err):
             return NOT_FINITE, it, norms
-        if err <= 1.0:
+        if err <= 1.0 and gmax <= ctol:   # increments and constraints: small increments alone let c drift
             return CONVERGED, it, norms
         contraction = err / err_prev
         err_prev = err
@@ -210,7 +383,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
 
 @njit(cache=True)
 def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints, floats, selection, basis, bound,
-              rec, i0, i1):
+              rec, i0, i1, projection):
     """Steps i0..i1-1 of a run on tabulated time functions, recording as it goes.
 
     Returns (status, i, iterations, norms, previous_total): DONE after step i1-1; SELECT after step i
@@ -224,19 +397,24 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     basis = (active modes, δ positions, ρ positions, frame positions, ω, dwell_until, modal patterns
     (n_fn, m), M_γ,frame) of the body whose basis may change; bound = (δ positions, max|φ|/limit, body);
     rec = (δ, δ̇, active, residual, energy, q positions, q record, v record, λ positions, λ record).
+    projection = (Pc = [[M, C_qᵀ], [C_q, 0]]⁻¹[:, nq:], its frame angle, F' table, F'' table, q pairs, λ pairs,
+    [project, sweeps, project λ]): after each converged step q̇ and (q̈, λ) are projected onto the velocity and
+    acceleration constraints (SPEC §10; without frame reuse a stale Pc is rebuilt here).
     """
+    Pc, frame_p_arr, F1_table, F2_table, qpx, qpy, cpx, cpy, pflags = projection
+    project, sweeps, with_lam = pflags[0] != 0, pflags[1], pflags[2] != 0
     active, delta_pos, rho_pos, frame_pos, omega, dwell_until, modal_patterns, mass_gamma_frame = basis
     bound_pos, bound_w, bound_body = bound
     rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, rq_pos, rec_q, rv_rec, rl_pos, rec_lam = rec
     h, c_acc, bt, gm = floats[0], floats[1], floats[2], floats[4]
-    am, af = floats[10], floats[11]
+    am, af = floats[11], floats[12]
     nq, m = q.size, omega.size
     nc = lam.size
     ma = delta_pos.size
     r = rho_pos.size
     rule = int(selection[0])
     thr_abs, thr_rel, previous_total, hysteresis = selection[1], selection[2], selection[3], selection[4]
-    step_floats = floats[:10].copy()
+    step_floats = floats[:11].copy()
     step_ints = ints.copy()
     a_new = np.empty(nq)
     lam_new = np.empty(nc)
@@ -251,6 +429,10 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     refreshes = 0.0
     norms = np.zeros(4)
     work = work_arrays(nq, nc)
+    g_work = np.empty(nc)
+    d_work = np.empty(nq + nc)
+    d2_work = np.empty(nq + nc)
+    A_work = np.empty((nq + nc, nq + nc)) if (project and ints[0] < 0) else np.empty((0, 0))
     n_load = 0
     load_fns = np.empty(modal_patterns.shape[0], dtype=np.int64)   # columns that load the basis body's modes
     for j in range(modal_patterns.shape[0]):
@@ -282,6 +464,24 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
             v[k] = v_base[k] + h * gm * acc[k]
             a[k] = a_new[k]
         lam[:] = lam_new
+        if project and nc > 0 and ints[0] < 0:
+            for level in range(2):
+                refreshes += _project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1_table[i],
+                                                    F2_table[i], P, Pc, A_work, with_lam, acc, c_acc, g_work,
+                                                    d_work, d2_work, 4 + sweeps)
+        elif project and nc > 0:
+            for level in range(2):
+                x = v if level == 0 else a
+                for attempt in range(2):
+                    gmax, stale = _project_level(x, lam, level, q, v, a, F, F1_table[i], F2_table[i], P, Pc,
+                                                 frame_p_arr[0], ints[0], ints[1], qpx, qpy, cpx, cpy, sweeps,
+                                                 with_lam, acc, c_acc, g_work, d_work)
+                    if not stale or ints[0] >= 0:
+                        break
+                    projection_matrix(q, F, P, A_work)      # no frame reuse: rebuild the stale inverse here
+                    inverse = np.linalg.inv(A_work)
+                    Pc[:, :] = inverse[:, nq:]
+                    refreshes += 1.0
         rec_residual[i] = constraint_max(q, F, P, nc)
         if not rec_residual[i] <= selection[5]:
             norms[1] = rec_residual[i]
@@ -365,16 +565,18 @@ def warm_up():
     n = 2
     x = [np.zeros(1) for _ in range(5)]
     ints = np.array([-1, -1, 2, 1], dtype=np.int64)
-    floats = np.array([1e-3, 1.0, 0.25, 1.0, 0.5, 0.0, 1e-10, 1e-15, 0.3, 2000.0, 0.0, 0.5])
+    floats = np.array([1e-3, 1.0, 0.25, 1.0, 0.5, 0.0, 1e-10, 1e-15, 0.3, 2000.0, 1e-12, 0.0, 0.5])
     m = 1
     basis = (np.zeros(m, dtype=np.int64), i64, i64, i64, np.ones(m), np.zeros(m), np.zeros((1, m)), np.zeros((0, 0)))
     bound = (i64, f64, i64)
     rec = (np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)),
            i64, np.zeros((n, 0)), np.zeros((n, 0)), i64, np.zeros((n, 0)))
+    projection = (np.zeros((1, 0)), np.zeros(1), np.zeros((n, 1)), np.zeros((n, 1)), i64, i64, i64, i64,
+                  np.array([1, 2, 1], dtype=np.int64))
     integrate(x[0], x[1], x[2], x[3], np.zeros(0), P, np.ones((n, 1)), np.arange(1, n + 1) * 1e-3, np.eye(1),
               np.zeros(1, dtype=np.int64), i64, i64, ints, floats, np.array([0.0, 0.0, 0.1, np.inf, 1.0, 1e-8]),
-              basis, bound, rec, 0, 1)
+              basis, bound, rec, 0, 1, projection)
     newton_step(np.zeros(1), np.zeros(0), np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), P, np.eye(1),
-                np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:10], active_functions(np.ones(1)),
+                np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:11], active_functions(np.ones(1)),
                 work_arrays(1, 0))
     constraint_max(np.zeros(1), np.ones(1), P, 0)

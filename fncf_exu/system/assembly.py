@@ -225,20 +225,20 @@ class ReducedArrays:
 
     # ---- numpy evaluation (reference loop, iteration matrices, initial values) -------------------
     def loads(self, F, q):
-        Q = np.zeros(self.nq)
+        Q = np.zeros(self.nq, dtype=np.result_type(F, q))
         ql, qc = self.q_lin, self.q_const
         np.add.at(Q, ql["row"], ql["coef"] * F[ql["fn"]] * q[ql["j"]])
         np.add.at(Q, qc["row"], qc["coef"] * F[qc["fn"]])
         return Q
 
     def load_jacobian(self, F):
-        P = np.zeros((self.nq, self.nq))
+        P = np.zeros((self.nq, self.nq), dtype=np.result_type(F))
         ql = self.q_lin
         np.add.at(P, (ql["row"], ql["j"]), ql["coef"] * F[ql["fn"]])
         return P
 
     def constraints(self, F, q):
-        c = np.zeros(self.nc)
+        c = np.zeros(self.nc, dtype=np.result_type(F, q))
         cq, cl, cc = self.c_quad, self.c_lin, self.c_const
         np.add.at(c, cq["row"], cq["coef"] * q[cq["j"]] * q[cq["k"]])
         np.add.at(c, cl["row"], cl["coef"] * F[cl["fn"]] * q[cl["j"]])
@@ -246,7 +246,7 @@ class ReducedArrays:
         return c
 
     def constraint_jacobian(self, F, q):
-        C = np.zeros((self.nc, self.nq))
+        C = np.zeros((self.nc, self.nq), dtype=np.result_type(F, q))
         cq, cl = self.c_quad, self.c_lin
         np.add.at(C, (cq["row"], cq["j"]), cq["coef"] * q[cq["k"]])
         np.add.at(C, (cq["row"], cq["k"]), cq["coef"] * q[cq["j"]])
@@ -254,7 +254,7 @@ class ReducedArrays:
         return C
 
     def constraint_jacobian_T_times(self, F, q, lam):
-        out = np.zeros(self.nq)
+        out = np.zeros(self.nq, dtype=np.result_type(F, q, lam))
         cq, cl = self.c_quad, self.c_lin
         np.add.at(out, cq["j"], cq["coef"] * q[cq["k"]] * lam[cq["row"]])
         np.add.at(out, cq["k"], cq["coef"] * q[cq["j"]] * lam[cq["row"]])
@@ -263,7 +263,7 @@ class ReducedArrays:
 
     def constraint_hessian(self, lam):
         """Σ_i λ_i ∂²c_i/∂q²."""
-        H = np.zeros((self.nq, self.nq))
+        H = np.zeros((self.nq, self.nq), dtype=np.result_type(lam))
         cq = self.c_quad
         w = cq["coef"] * lam[cq["row"]]
         np.add.at(H, (cq["j"], cq["k"]), w)
@@ -272,7 +272,7 @@ class ReducedArrays:
 
     def constraint_rate(self, F1, q):
         """∂c/∂t at q (F1: the time functions' first derivatives)."""
-        c = np.zeros(self.nc)
+        c = np.zeros(self.nc, dtype=np.result_type(F1, q))
         cl, cc = self.c_lin, self.c_const
         np.add.at(c, cl["row"], cl["coef"] * F1[cl["fn"]] * q[cl["j"]])
         np.add.at(c, cc["row"], cc["coef"] * F1[cc["fn"]])
@@ -280,7 +280,7 @@ class ReducedArrays:
 
     def acceleration_term(self, F1, F2, q, v):
         """c̈ − C_q q̈ = q̇ᵀ H_i q̇ + 2 ∂C_q/∂t q̇ + ∂²c/∂t²."""
-        out = np.zeros(self.nc)
+        out = np.zeros(self.nc, dtype=np.result_type(F1, F2, q, v))
         cq, cl, cc = self.c_quad, self.c_lin, self.c_const
         np.add.at(out, cq["row"], 2.0 * cq["coef"] * v[cq["j"]] * v[cq["k"]])
         np.add.at(out, cl["row"], cl["coef"] * (2.0 * F1[cl["fn"]] * v[cl["j"]] + F2[cl["fn"]] * q[cl["j"]]))

@@ -44,7 +44,7 @@ class TimeIntegrationSettings:
         if not (np.isfinite(t0) and np.isfinite(t1) and t1 > t0):
             raise SettingsError(f"timeIntegration.endTime must be finite and > startTime={t0!r}, got {t1!r}")
         self.newton.validate()
-        self.generalizedAlpha.coefficients()
+        self.generalizedAlpha.validate()
 
 
 @dataclass
@@ -198,6 +198,13 @@ class MainSystem:
         return None if self._assembled is None else self._assembled.basis_fncf
 
     @property
+    def drive(self):
+        """The drive (angle(t), …) of the basis body's PrescribedRotation, if any."""
+        if self._assembled is None:
+            return None
+        return _frame_motion(self)[1]
+
+    @property
     def form(self):
         return None if self.body is None else self.body.form
 
@@ -339,6 +346,19 @@ class MainSystem:
         owners = {}
         return check_function_values(self.full.functions, times, owners)
 
+    def tabulate_derivatives(self, times, n_valid):
+        """(F', F'') on the step grid for the time functions in constraints (loads need none)."""
+        full = self.full
+        rates = np.zeros((len(times), len(full.functions)))
+        accelerations = np.zeros_like(rates)
+        for fn in np.unique(np.concatenate([full.c_lin["fn"], full.c_const["fn"]])).astype(int):
+            if fn == 0:
+                continue
+            f = full.functions[fn]
+            rates[:n_valid, fn] = [f.d1(t) for t in times[:n_valid]]
+            accelerations[:n_valid, fn] = [f.d2(t) for t in times[:n_valid]]
+        return rates, accelerations
+
     def constant_load(self):
         qc = self.full.q_const
         Q = np.zeros(self.full.nq)
@@ -435,7 +455,7 @@ class Problem:
 
     def frame_angle(self, q):
         c, s = self._rot
-        return float(np.arctan2(q[s], q[c])) if c >= 0 else 0.0
+        return float(np.arctan2(np.real(q[s]), np.real(q[c]))) if c >= 0 else 0.0
 
     def rotate(self, x, phi):
         if phi == 0.0 or self._px.size == 0:
@@ -789,7 +809,9 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     if compiled:
         times = t0 + h * np.arange(1, n_steps + 1)
         values, n_valid, error = mbs.tabulate(times)    # loads and drives once, outside the timed loop
-        tables = SimpleNamespace(values=np.ascontiguousarray(values), n_valid=n_valid, error=error)
+        rates, accelerations = mbs.tabulate_derivatives(times, n_valid)
+        tables = SimpleNamespace(values=np.ascontiguousarray(values), n_valid=n_valid, error=error, rates=rates,
+                                 accelerations=accelerations)
     wall_start = time.perf_counter()
     try:
         if compiled:
@@ -928,6 +950,7 @@ def _deflection_bound(mbs, solver, problem, q):
 
 
 _RULES = {None: 0, "predictive": 1, "seed": 2}
+CONVERGED_CONSTRAINTS = 0.1     # Newton also iterates until |c|∞ ≤ this × newton.constraintTolerance
 
 
 def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start, start,
@@ -970,13 +993,14 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h), solver.alpha_m,
-                           solver.alpha_f])
+                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
+                           CONVERGED_CONSTRAINTS * nt.constraintTolerance, solver.alpha_m, solver.alpha_f])
         rec = _record_data(result, problem)
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
             q, v, a, acc, lam, P, tables.values, times, Jinv, problem.group, problem._px, problem._py, ints, floats,
-            selection, problem.basis_data(dwell), problem.bound_data(solver.deflection_limits), rec, i, stop)
+            selection, problem.basis_data(dwell), problem.bound_data(solver.deflection_limits), rec, i, stop,
+            _projection_data(solver, problem, times[i], q, tables))
         _store_records(result, problem, rec, i, i_ret + (1 if status == kernels.SELECT else 0))
         solver.stats.newton_iterations += iterations
         solver.stats.factorizations += int(norms[3])
@@ -1018,6 +1042,22 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         raise tables.error
 
 
+def _projection_data(solver, problem, t, q, tables):
+    """The ``projection`` tuple of :func:`fncf_exu.solvers.kernels.integrate`."""
+    ga = solver.alpha_settings
+    flags = np.array([bool(ga.projectVelocityAcceleration) and problem.nc > 0, ga.projectionRefinementSweeps,
+                      bool(ga.projectMultipliers)], dtype=np.int64)
+    if flags[0] and problem._rot[0] < 0:       # no frame reuse: the full inverse, refined in the kernel
+        Pc, frame = solver.projection_inverse(problem, t, q), np.zeros(1)
+    elif flags[0]:
+        Pc, frame = solver.projection_columns(problem, t, q)
+    else:
+        Pc, frame = np.zeros((problem.nq + problem.nc, problem.nc)), np.zeros(1)
+    px, py, nq = problem._px, problem._py, problem.nq
+    qsel, csel = px < nq, px >= nq
+    return (Pc, frame, tables.rates, tables.accelerations, px[qsel], py[qsel], px[csel] - nq, py[csel] - nq, flags)
+
+
 def _record_data(result, problem):
     """The ``rec`` tuple of the kernel: records in place, recorded coordinates mapped to this active set."""
     A = problem.arrays
@@ -1040,6 +1080,7 @@ def _info(solver, basis, wall):
     return {"wall_time_s": wall, "steps": s.steps, "newton_iterations": s.newton_iterations,
             "jacobian_updates": s.jacobian_updates, "factorizations": s.factorizations,
             "factorization_cache_hits": s.cache_hits, "factorization_cache_size": len(solver.cache),
+            "projection_factorizations": s.projection_factorizations,
             **basis.summary()}
 
 
