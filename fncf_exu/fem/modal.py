@@ -415,6 +415,26 @@ def fixed_interface_modes(M, K, fixed_dofs, n_modes):
     return np.sqrt(np.maximum(lam[order], 0.0)), Phi
 
 
+def clamped_modes(mesh, material, clamped_nodes, n_modes):
+    """Fixed-interface modes of a 2D mesh with the nodes ``clamped_nodes`` held in x and y (a clamped edge).
+
+    Φ vanishes at the clamp, so a body frame held at the clamp plus these modes is the clamped structure
+    (in the span of the modes). Not cached; ``basis`` is 'fixed-interface'.
+    """
+    mesh = _as_trimesh(mesh)
+    nodes = np.unique(np.asarray(clamped_nodes, dtype=np.int64).ravel())
+    if not nodes.size:
+        raise FEModelError("clamped node set is empty")
+    bad = nodes[(nodes < 0) | (nodes >= mesh.n_nodes)]
+    if bad.size:
+        raise FEModelError(f"clamped node {int(bad[0])} is not in the mesh (nodes 0..{mesh.n_nodes - 1})")
+    M, K = assemble(mesh, material)
+    omega, Phi = fixed_interface_modes(M, K, (2 * nodes[:, None] + np.arange(2)).ravel(), n_modes)
+    idx = np.argmax(np.abs(Phi), axis=0)          # deterministic sign, as the free-free modes
+    Phi = np.ascontiguousarray(Phi * np.sign(Phi[idx, np.arange(Phi.shape[1])]))
+    return ModalModel(mesh.nodes, mesh.triangles, material, M, K, Phi, omega, basis="fixed-interface")
+
+
 # --------------------------------------------------------------------------- checks
 
 def _check_matrix(name, A, size):
