@@ -170,3 +170,116 @@ def count_entities(path, prefix):
     from rerun.chunk import RrdReader
     return sum(chunk.num_rows for chunk in RrdReader(str(path)).stream().to_chunks()
                if str(chunk.entity_path).lstrip("/").startswith(prefix))
+
+
+# ---- 3D bodies -------------------------------------------------------------------------------------------
+def surface_of(model):
+    """(vertices, faces) of a 3D model's drawn surface: the mesh nodes its triangles use, and the triangles
+    renumbered onto them (interior nodes are not sent)."""
+    tri = np.asarray(model.triangles, dtype=np.int64)
+    if tri.ndim != 2 or tri.shape[0] == 0 or tri.shape[1] != 3:
+        raise ValueError(f"model has no surface triangles to draw (triangles of shape {tri.shape})")
+    vertices, faces = np.unique(tri, return_inverse=True)
+    return vertices, faces.reshape(-1, 3).astype(np.uint32)
+
+
+def auto_exaggeration_3d(model, deformation_max, fraction=0.1, cap=1e4):
+    """Scale that draws the largest deformation at ``fraction`` of the body's extent (at most ``cap``)."""
+    size = float(np.linalg.norm(np.ptp(model.nodes, axis=0)))
+    if not deformation_max > 0:
+        return 1.0
+    return float(min(cap, fraction * size / deformation_max))
+
+
+def _vertex_normals(x, faces):
+    """Area-weighted vertex normals of a triangulated surface, x (n, 3)."""
+    a, b, c = (x[faces[:, i]] for i in range(3))
+    fn = np.cross(b - a, c - a)
+    n = np.zeros_like(x)
+    for i in range(3):
+        np.add.at(n, faces[:, i], fn)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def write_recording_3d(path, model, t, position, rotation, delta, series=None, exaggeration=None, frames=None,
+                       application_id="fncf-exu", recording_id=None, entity="body"):
+    """Write ``path`` (.rrd): a 3D body as its surface mesh over time, plus scalar series; returns
+    (seconds spent, exaggeration used).
+
+    The body at sample i is drawn as x = position[i] + rotation[i] (X + s Φ δ[i]) on the surface nodes of
+    ``model.triangles`` (``rr.Mesh3D`` under ``entity``: triangles static, vertex positions, normals and colours
+    sent in columns), coloured by the true deformation magnitude |Φ δ| (viridis, 0 to its maximum over the
+    run; the range goes to ``{entity}/colour_scale_m``). ``t`` (N,), ``position`` (N, 3), ``rotation``
+    (N, 3, 3), ``delta`` (N, m) in the modes of ``model``; ``frames``: indices to draw (default all).
+    ``series`` = {entity path: (times (k,), values (k,) or (k, c))}: scalars, columns as ``/x``, ``/y``, ``/z``.
+    ``exaggeration`` s: default :func:`auto_exaggeration_3d`.
+    """
+    import matplotlib
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    start = time.perf_counter()
+    t = np.asarray(t, dtype=float)
+    frames = np.arange(t.size) if frames is None else np.asarray(frames, dtype=int)
+    vertices, faces = surface_of(model)
+    modes = model.mode_vectors()[:, vertices, :]                       # (m, v, 3)
+    u = np.tensordot(np.asarray(delta, dtype=float)[frames], modes, axes=1)   # (F, v, 3) body frame
+    magnitude = np.linalg.norm(u, axis=2)
+    top = float(magnitude.max()) if magnitude.size else 0.0
+    scale = auto_exaggeration_3d(model, top) if exaggeration is None else float(exaggeration)
+    X = model.nodes[vertices]
+    R = np.asarray(rotation, dtype=float)[frames]
+    x = np.asarray(position, dtype=float)[frames][:, None, :] + np.einsum("fij,fvj->fvi", R, X + scale * u)
+    normals = np.stack([_vertex_normals(xi, faces) for xi in x]) if x.size else x
+    colours = (matplotlib.colormaps["viridis"](magnitude / (top if top > 0 else 1.0)) * 255).astype(np.uint8)
+
+    rec = rr.RecordingStream(application_id, recording_id=recording_id)
+    views = [rrb.Spatial3DView(name=f"body (deformation ×{scale:.3g}, colour |u| 0–{top:.3g} m)", origin=entity)]
+    names = sorted(series or {})
+    if names:
+        views.append(rrb.Vertical(*[rrb.TimeSeriesView(name=n, origin=n) for n in names]))
+    rec.save(str(path), default_blueprint=rrb.Blueprint(rrb.Horizontal(*views), collapse_panels=True))
+    rec.log(entity, rr.Mesh3D.from_fields(triangle_indices=faces), static=True)
+    n_frames, n_v = x.shape[0], vertices.size
+    if n_frames:
+        columns = rr.Mesh3D.columns(vertex_positions=x.reshape(-1, 3), vertex_normals=normals.reshape(-1, 3),
+                                    vertex_colors=colours.reshape(-1, 4)).partition(np.full(n_frames, n_v))
+        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t[frames])], columns=columns)
+    rec.log(f"{entity}/colour_scale_m", rr.Scalars(top), static=True)
+    for name in names:
+        times, values = (np.asarray(a, dtype=float) for a in series[name])
+        values = values[:, None] if values.ndim == 1 else values
+        labels = [""] if values.shape[1] == 1 else ["/x", "/y", "/z"][:values.shape[1]] if values.shape[1] <= 3 \
+            else [f"/{k}" for k in range(values.shape[1])]
+        for k, label in enumerate(labels):
+            rec.send_columns(name + label, indexes=[rr.TimeColumn(TIMELINE, duration=times)],
+                             columns=rr.Scalars.columns(scalars=values[:, k]))
+    rec.flush()
+    return time.perf_counter() - start, scale
+
+
+def read_mesh_frames(path, entity="body"):
+    """(times [s], vertex counts per row, triangle count) of the ``Mesh3D`` logged under ``entity``."""
+    from rerun.chunk import RrdReader
+
+    times, counts, n_tri = [], [], 0
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        if str(chunk.entity_path).lstrip("/") != entity:
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        tri = [n for n in names if n.endswith("triangle_indices")]
+        if tri:
+            n_tri = max(n_tri, max(len(r or []) for r in batch.column(tri[0]).to_pylist()))
+        pos = [n for n in names if n.endswith("vertex_positions")]
+        if pos and TIMELINE in names:
+            tt = batch.column(TIMELINE).to_numpy()
+            if np.issubdtype(tt.dtype, np.timedelta64):
+                tt = tt.astype("timedelta64[ns]").astype(np.int64) * 1e-9
+            times.append(np.asarray(tt, dtype=float))
+            counts.append([len(r) for r in batch.column(pos[0]).to_pylist()])
+    if not times:
+        return np.zeros(0), np.zeros(0, dtype=int), n_tri
+    times, counts = np.concatenate(times), np.concatenate(counts).astype(int)
+    order = np.argsort(times, kind="stable")
+    return times[order], counts[order], n_tri

@@ -82,21 +82,12 @@ def test_result_of(sensor_data):
     return 0.01 * float(np.abs(np.asarray(sensor_data)).sum())
 
 
-def run_exudyn_rotor_disc(dt=STEP, t_end=END_TIME, spectral_radius=SPECTRAL_RADIUS, fem=None,
-                          newton_relative_tolerance=None, verbose=False):
-    """Run the Exudyn test model with ``ObjectFFRFreducedOrder`` and generalized-α.
-
-    Only ``dt``, ``t_end``, ``spectral_radius`` (and, if given, Newton's relative tolerance; default
-    Exudyn's) differ from the Exudyn test; the sensor is always sampled every 1e-4 s from t = 0,
-    so ``test_result`` compares across ``dt``. Returns a dict: 'sensor' (N, 4) [t, ux, uy, uz] of
-    node 110 (global displacement), 'test_result', 'omega_z_end' (rad/s, reference node),
-    'angular_velocity' (N, 4), 'frequencies_hz' (8,), 'wall_time_s' (SolveDynamic only),
-    'newton_iterations', 'steps'.
-    """
+def check_settings(dt=STEP, t_end=END_TIME, spectral_radius=SPECTRAL_RADIUS):
+    """The step count of a run of the test, or SettingsError naming the value that does not fit."""
     for name, value in (("dt", dt), ("t_end", t_end)):
-        if not (np.isfinite(value) and value > 0):
+        if not (isinstance(value, (int, float, np.floating)) and np.isfinite(value) and value > 0):
             raise SettingsError(f"{name} must be finite and > 0, got {value!r}")
-    if not 0.0 <= spectral_radius <= 1.0:
+    if not (isinstance(spectral_radius, (int, float, np.floating)) and 0.0 <= spectral_radius <= 1.0):
         raise SettingsError(f"spectral_radius must lie in [0, 1], got {spectral_radius!r}")
     steps = int(round(t_end / dt))
     if steps < 1 or abs(steps * dt - t_end) > 1e-9 * t_end:
@@ -104,6 +95,22 @@ def run_exudyn_rotor_disc(dt=STEP, t_end=END_TIME, spectral_radius=SPECTRAL_RADI
     ratio = SAMPLE_PERIOD / dt
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise SettingsError(f"dt={dt!r} must divide the sensor period {SAMPLE_PERIOD} s")
+    return steps
+
+
+def run_exudyn_rotor_disc(dt=STEP, t_end=END_TIME, spectral_radius=SPECTRAL_RADIUS, fem=None,
+                          newton_relative_tolerance=None, verbose=False, motion=False):
+    """Run the Exudyn test model with ``ObjectFFRFreducedOrder`` and generalized-α.
+
+    Only ``dt``, ``t_end``, ``spectral_radius`` (and, if given, Newton's relative tolerance; default
+    Exudyn's) differ from the Exudyn test; the sensor is always sampled every 1e-4 s from t = 0,
+    so ``test_result`` compares across ``dt``. Returns a dict: 'sensor' (N, 4) [t, ux, uy, uz] of
+    node 110 (global displacement), 'test_result', 'omega_z_end' (rad/s, reference node),
+    'angular_velocity' (N, 4), 'frequencies_hz' (8,), 'wall_time_s' (SolveDynamic only),
+    'newton_iterations', 'steps'. ``motion``: also 'frame_position' (N, 3), 'frame_rotation' (N, 3, 3)
+    of the reference node and 'modal_coordinates' (N, m) in the FEMinterface's mode basis, on the same rows.
+    """
+    steps = check_settings(dt, t_end, spectral_radius)
 
     import exudyn as exu
     import exudyn.itemInterface as eii
@@ -130,6 +137,12 @@ def run_exudyn_rotor_disc(dt=STEP, t_end=END_TIME, spectral_radius=SPECTRAL_RADI
         outputVariableType=exu.OutputVariableType.Displacement))
     s_omega = mbs.AddSensor(eii.SensorNode(nodeNumber=n_rigid, storeInternal=True,
                                            outputVariableType=exu.OutputVariableType.AngularVelocity))
+    if motion:
+        n_modal = body["nGenericODE2"]
+        s_motion = [mbs.AddSensor(eii.SensorNode(nodeNumber=n, storeInternal=True, outputVariableType=v))
+                    for n, v in ((n_rigid, exu.OutputVariableType.Position),
+                                 (n_rigid, exu.OutputVariableType.RotationMatrix),
+                                 (n_modal, exu.OutputVariableType.Coordinates))]
     mbs.Assemble()
 
     settings = exu.SimulationSettings()
@@ -158,7 +171,11 @@ def run_exudyn_rotor_disc(dt=STEP, t_end=END_TIME, spectral_radius=SPECTRAL_RADI
         raise SolverDivergenceError(f"sensor holds {data.shape[0]} rows ending at t={data[-1, 0]!r}, "
                                     f"expected {expected_rows} ending at {t_end}")
     solver = mbs.sys.get("dynamicSolver") if hasattr(mbs, "sys") else None
-    return {
+    extra = {}
+    if motion:
+        pos, rot, modal = (np.asarray(mbs.GetSensorStoredData(s))[:, 1:] for s in s_motion)
+        extra = {"frame_position": pos, "frame_rotation": rot.reshape(-1, 3, 3), "modal_coordinates": modal}
+    return {**extra,
         "sensor": data,
         "test_result": test_result_of(data),
         "omega_z_end": float(omega[-1, 3]),
