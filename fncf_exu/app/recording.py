@@ -258,11 +258,12 @@ def write_recording_3d(path, model, t, position, rotation, delta, series=None, e
     return time.perf_counter() - start, scale
 
 
-def read_mesh_frames(path, entity="body"):
-    """(times [s], vertex counts per row, triangle count) of the ``Mesh3D`` logged under ``entity``."""
+def read_mesh_frames(path, entity="body", positions=False):
+    """(times [s], vertex counts per row, triangle count) of the ``Mesh3D`` logged under ``entity``;
+    with ``positions``, also the vertex positions of every row ((v, 3) arrays, in time order)."""
     from rerun.chunk import RrdReader
 
-    times, counts, n_tri = [], [], 0
+    times, counts, n_tri, xyz = [], [], 0, []
     for chunk in RrdReader(str(path)).stream().to_chunks():
         if str(chunk.entity_path).lstrip("/") != entity:
             continue
@@ -277,9 +278,12 @@ def read_mesh_frames(path, entity="body"):
             if np.issubdtype(tt.dtype, np.timedelta64):
                 tt = tt.astype("timedelta64[ns]").astype(np.int64) * 1e-9
             times.append(np.asarray(tt, dtype=float))
-            counts.append([len(r) for r in batch.column(pos[0]).to_pylist()])
+            rows = batch.column(pos[0]).to_pylist()
+            counts.append([len(r) for r in rows])
+            xyz += [np.asarray(r, dtype=float).reshape(-1, 3) for r in rows]
     if not times:
-        return np.zeros(0), np.zeros(0, dtype=int), n_tri
+        return (np.zeros(0), np.zeros(0, dtype=int), n_tri) + (([],) if positions else ())
     times, counts = np.concatenate(times), np.concatenate(counts).astype(int)
     order = np.argsort(times, kind="stable")
-    return times[order], counts[order], n_tri
+    out = times[order], counts[order], n_tri
+    return out + ([xyz[i] for i in order],) if positions else out

@@ -110,12 +110,13 @@ def plot_sensor_displacement(t, displacement, path, title):
 
 
 def run_rotor_disc(solver="fncf", dt=rd.STEP, spectral_radius=rd.SPECTRAL_RADIUS, out_dir="out/rotor-disc-3d",
-                   rerun=True, t_end=rd.END_TIME, exaggeration=None):
+                   rerun=True, t_end=rd.END_TIME, exaggeration=None, fem=None):
     """Run the rotor disc with ``solver`` (fncf | exudyn-ffrf) and write its outputs to ``out_dir``.
 
     Returns (arrays, summary): arrays = {'t' (101,), 'sensor_displacement' (101, 3) [m] global displacement
     of node 110, 'sensor_angular_velocity' (101, 3) [rad/s] of the body frame}, the Exudyn test's grid;
-    summary as written to ``summary.json``. ``out_dir`` None writes nothing.
+    summary as written to ``summary.json``. ``out_dir`` None writes nothing. ``fem``: the test's
+    FEMinterface (:func:`~fncf_exu.bridges.exudyn_rotor_disc.rotor_disc_fem`, read-only here), to reuse it.
     """
     from fncf_exu.app.run import check_output_dir, versions
     if solver not in SOLVERS:
@@ -124,7 +125,7 @@ def run_rotor_disc(solver="fncf", dt=rd.STEP, spectral_radius=rd.SPECTRAL_RADIUS
     if exaggeration is not None and not (np.isfinite(exaggeration) and exaggeration > 0):
         raise SettingsError(f"exaggeration must be finite and > 0, got {exaggeration!r}")
     out = check_output_dir(out_dir) if out_dir is not None else None
-    fem = rd.rotor_disc_fem()[0]
+    fem = rd.rotor_disc_fem()[0] if fem is None else fem
     model, r = (_run_fncf if solver == "fncf" else _run_ffrf)(fem, dt, t_end, spectral_radius)
     data = r["sensor"]
     arrays = {"t": data[:, 0].copy(), "sensor_displacement": data[:, 1:].copy(),
