@@ -223,12 +223,12 @@ def _extruded_gap(case, layers):
 
 
 def test_extruded_body_matches_the_planar_body_within_discretisation_error(extrusion_case):
-    """ν = 0 (at ν = 0.39 the 3D body is genuinely stiffer in-plane than plane stress, by ~4 % in an earlier
-    measurement, test_fem3d.py: a real 3D effect, not an error). Steady centrifugal deflection of a paddle tip
+    """ν = 0, where plane stress is exact in 3D for in-plane loads. At ν = 0.39 the 3D body is genuinely not
+    in plane stress (test_fem3d.py: +3.3 % in frequency); here the same case at ν = 0.39 and 2 layers is 4.1 %
+    from the planar body, against 0.71 % at ν = 0: a real 3D effect, not an error. Steady centrifugal deflection of a paddle tip
     at 50 Hz: 3D against planar 1.08 %, 0.71 %, 0.56 % at 1, 2, 4 layers, while the planar body itself
     is 3.0 % from a 4× finer planar mesh."""
     _, _, _, planar, error_2d = extrusion_case
     assert np.abs(planar - planar[0]).max() < 1e-3 * np.abs(planar[0]).max()
     gaps = [_extruded_gap(extrusion_case, layers) for layers in (1, 2, 4)]
-    print("3D vs planar:", gaps, "planar vs finer planar:", error_2d)
     assert gaps[2] < gaps[1] < gaps[0] < error_2d

@@ -20,15 +20,15 @@ UNITS = {
     "recording_time_s": "s", "omega_z_end": "rad/s", "omega_z_start": "rad/s", "spectral_radius": "1",
     "test_result": "0.01 Σ|[t, ux, uy, uz]| of node 110, s and m mixed as in Exudyn's test",
     "exudyn_reference_test_result": "Exudyn's runTestSuiteRefSol.py value (dt 1e-4, ρ∞ 0.5)",
-    "max_constraint_residual": "max |C(q)| (dimensionless orthonormality and bilinear rows)",
+    "max_constraint_residual": "max |C(q)| over the body's rows (orthonormality: 1; γ − δ⊗ρ: modal units)",
     "displacement_max_m": "m", "frequencies_hz": "Hz", "scene_exaggeration": "1",
 }
 
 
-def _sampled(t, values, initial):
+def _sampled(t, values, initial, t_end):
     """Rows of the test's sensor grid (t = 0, 1e-4, …): the run's values, ``initial`` at t = 0."""
     from fncf_exu.multibody_rotor_disc import exudyn_test_data
-    rows = exudyn_test_data(np.asarray(t), np.asarray(values))
+    rows = exudyn_test_data(np.asarray(t), np.asarray(values), t_end=t_end)
     rows[0, 1:] = initial
     return rows
 
@@ -57,10 +57,10 @@ def _run_fncf(fem, dt, t_end, spectral_radius):
     q_t = np.vstack([q0[idx[lay.t]], rec.q[:, idx[lay.t]]])
     rho = np.vstack([q0[idx[lay.rho]], rec.q[:, idx[lay.rho]]])
     delta = np.vstack([q0[idx[lay.delta]], rec.delta])
-    displacement = _sampled(rec.t, arrays["sensor_displacement"], 0.0)
+    displacement = _sampled(rec.t, arrays["sensor_displacement"], 0.0, t_end)
     omega0 = np.array([0.0, 0.0, obj.initialAngularVelocity]) if np.ndim(obj.initialAngularVelocity) == 0 \
         else np.asarray(obj.initialAngularVelocity, dtype=float)
-    omega = _sampled(rec.t, arrays["sensor_angular_velocity"], omega0)
+    omega = _sampled(rec.t, arrays["sensor_angular_velocity"], omega0, t_end)
     rows = np.searchsorted(t_all, displacement[:, 0] - 1e-12)
     info = result.info
     return model, {
