@@ -125,53 +125,6 @@ def write_recording(path, arrays, model, delta, angles, exaggeration=200.0, scen
     return time.perf_counter() - start
 
 
-def _change_points(values):
-    """Row indices where any column changes, with the row before each change: a held signal."""
-    n = values.shape[0]
-    if n == 0:
-        return np.array([], dtype=int)
-    changed = np.flatnonzero(np.any(values[1:] != values[:-1], axis=1)) + 1
-    return np.unique(np.concatenate([[0, n - 1], changed, changed - 1]))
-
-
-def _frame_indices(t, rate):
-    """Sample indices at ``rate`` frames per second of simulated time (always including the last)."""
-    if t.size == 0:
-        return np.array([], dtype=int)
-    grid = np.arange(t[0], t[-1] + 0.5 / rate, 1.0 / rate)
-    idx = np.unique(np.clip(np.searchsorted(t, grid), 0, t.size - 1))
-    return np.union1d(idx, [t.size - 1])
-
-
-def read_series(path):
-    """{entity: (times [s], values)} of every scalar series in a recording, read back with rerun."""
-    from rerun.chunk import RrdReader
-
-    out = {}
-    for chunk in RrdReader(str(path)).stream().to_chunks():
-        batch = chunk.to_record_batch()
-        names = batch.schema.names
-        if TIMELINE not in names or "Scalars:scalars" not in names:
-            continue
-        times = batch.column(TIMELINE).to_numpy()
-        if np.issubdtype(times.dtype, np.timedelta64):
-            times = times.astype("timedelta64[ns]").astype(np.int64) * 1e-9
-        values = np.array([row[0] for row in batch.column("Scalars:scalars").to_pylist()], dtype=float)
-        entity = str(chunk.entity_path).lstrip("/")
-        if entity in out:
-            times, values = np.concatenate([out[entity][0], times]), np.concatenate([out[entity][1], values])
-        order = np.argsort(times, kind="stable")
-        out[entity] = (times[order], values[order])
-    return out
-
-
-def count_entities(path, prefix):
-    """Number of logged rows under an entity prefix (e.g. the scene frames)."""
-    from rerun.chunk import RrdReader
-    return sum(chunk.num_rows for chunk in RrdReader(str(path)).stream().to_chunks()
-               if str(chunk.entity_path).lstrip("/").startswith(prefix))
-
-
 # ---- 3D bodies -------------------------------------------------------------------------------------------
 def surface_of(model):
     """(vertices, faces) of a 3D model's drawn surface: the mesh nodes its triangles use, and the triangles
@@ -287,3 +240,51 @@ def read_mesh_frames(path, entity="body", positions=False):
     order = np.argsort(times, kind="stable")
     out = times[order], counts[order], n_tri
     return out + ([xyz[i] for i in order],) if positions else out
+
+
+def _change_points(values):
+    """Row indices where any column changes, with the row before each change: a held signal."""
+    n = values.shape[0]
+    if n == 0:
+        return np.array([], dtype=int)
+    changed = np.flatnonzero(np.any(values[1:] != values[:-1], axis=1)) + 1
+    return np.unique(np.concatenate([[0, n - 1], changed, changed - 1]))
+
+
+def _frame_indices(t, rate):
+    """Sample indices at ``rate`` frames per second of simulated time (always including the last)."""
+    if t.size == 0:
+        return np.array([], dtype=int)
+    grid = np.arange(t[0], t[-1] + 0.5 / rate, 1.0 / rate)
+    idx = np.unique(np.clip(np.searchsorted(t, grid), 0, t.size - 1))
+    return np.union1d(idx, [t.size - 1])
+
+
+def read_series(path):
+    """{entity: (times [s], values)} of every scalar series in a recording, read back with rerun."""
+    from rerun.chunk import RrdReader
+
+    out = {}
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if TIMELINE not in names or "Scalars:scalars" not in names:
+            continue
+        times = batch.column(TIMELINE).to_numpy()
+        if np.issubdtype(times.dtype, np.timedelta64):
+            times = times.astype("timedelta64[ns]").astype(np.int64) * 1e-9
+        values = np.array([row[0] for row in batch.column("Scalars:scalars").to_pylist()], dtype=float)
+        entity = str(chunk.entity_path).lstrip("/")
+        if entity in out:
+            times, values = np.concatenate([out[entity][0], times]), np.concatenate([out[entity][1], values])
+        order = np.argsort(times, kind="stable")
+        out[entity] = (times[order], values[order])
+    return out
+
+
+def count_entities(path, prefix):
+    """Number of logged rows under an entity prefix (e.g. the scene frames)."""
+    from rerun.chunk import RrdReader
+    return sum(chunk.num_rows for chunk in RrdReader(str(path)).stream().to_chunks()
+               if str(chunk.entity_path).lstrip("/").startswith(prefix))
+

@@ -340,11 +340,10 @@ class MainSystem:
         return self._q0
 
     def GetSensorStoredData(self, sensor):
-        """[t, values…] rows of a sensor (its number from ``AddSensor``, or the item) after ``SolveDynamic``
-        (Exudyn's layout; one row per step, from the first step)."""
-        if isinstance(sensor, (int, np.integer)) and not isinstance(sensor, bool):
+        """[t, values…] rows of a sensor (its number, or the item) after ``SolveDynamic`` (Exudyn's layout)."""
+        if isinstance(sensor, (int, np.integer)):
             if not 0 <= sensor < len(self.sensors):
-                raise SettingsError(f"sensor number {sensor!r} does not exist (0..{len(self.sensors) - 1})")
+                raise SettingsError(f"sensor number {sensor!r} is not in 0..{len(self.sensors) - 1}")
             sensor = self.sensors[sensor]
         if sensor not in self.sensor_data:
             raise SettingsError(f"sensor {sensor!r} has no stored data: run SolveDynamic first")
