@@ -287,4 +287,3 @@ def count_entities(path, prefix):
     from rerun.chunk import RrdReader
     return sum(chunk.num_rows for chunk in RrdReader(str(path)).stream().to_chunks()
                if str(chunk.entity_path).lstrip("/").startswith(prefix))
-
