@@ -6,7 +6,6 @@ Both solvers report on the Exudyn test's sensor grid (every 1e-4 s from t = 0, 1
 """
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 
