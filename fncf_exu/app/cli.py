@@ -19,7 +19,7 @@ def _parser():
     run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png",
                          formatter_class=fmt, allow_abbrev=False)
     run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum", "rotor-spin", "pendulum-flexible",
-                                          "slider-crank-flexible"])
+                                          "slider-crank-flexible", "rotor-disc-3d"])
     run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"],
                      help="this package's solver, the FNCF body inside Exudyn, or Exudyn's FFRF body")
     run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"],
@@ -157,11 +157,12 @@ def _run(args, given):
     _, summary = run(options, args.out, resume=args.resume)
     keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
             "max_constraint_residual", "probe_deflection_max_m", "probe_error_vs_fixed", "reference_wall_time_s",
-            "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts", "steady_deflection_m")
+            "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts", "steady_deflection_m", "test_result",
+            "omega_z_end")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
     if summary.get("scene_exaggeration_note"):
         print(f"note: {summary['scene_exaggeration_note']}")
-    files = [f for f in ("result.npz", "summary.json", "deflection.png", "figure2.png", "recording.rrd",
+    files = [f for f in ("result.npz", "summary.json", "deflection.png", "displacement.png", "figure2.png", "recording.rrd",
                          "contact_force.npz", "scene.png")
              if (Path(args.out) / f).exists()]
     print(f"wrote {', '.join(files)} in {args.out}")

@@ -13,7 +13,7 @@ from fncf_exu.errors import LoadError, MaterialError, SettingsError, SolverDiver
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
 ROTOR_SCENARIOS = ("rotor-cyclic", "rotor-drum", "rotor-spin")
 SPIN_RAMP_S = 0.1     # rotor-spin: C² ramp from rest over this time, then constant
-SCENARIOS = ROTOR_SCENARIOS + ("pendulum-flexible", "slider-crank-flexible")
+SCENARIOS = ROTOR_SCENARIOS + ("pendulum-flexible", "slider-crank-flexible", "rotor-disc-3d")
 # Named materials (plane stress, SI: E [Pa], nu, rho [kg/m³], thickness [m]); polyamide is SPEC §1's rotor.
 MATERIALS = {"polyamide": (2.5e9, 0.39, 1140.0, 0.020), "steel": (210e9, 0.30, 7850.0, 0.020),
              "aluminium": (70e9, 0.33, 2700.0, 0.020)}
@@ -301,6 +301,12 @@ def run(options, out_dir=None, resume=False):
         options.validate()
         if resume:
             raise SettingsError(f"--resume applies to the rotor scenarios, not {options.scenario}")
+        if options.scenario == "rotor-disc-3d":
+            from fncf_exu.app.rotor_disc_run import run_rotor_disc
+            if out_dir is not None:
+                check_output_dir(out_dir)
+            return run_rotor_disc(options.solver, options.dt, options.spectral_radius, out_dir,
+                                  rerun=options.rerun, t_end=options.t_end)
         from fncf_exu.app.multibody_run import run_multibody
         return run_multibody(options, out_dir)
     return _run_rotor(options, out_dir, resume)
