@@ -107,8 +107,9 @@ def test_scenario_writes_summary_result_png_and_recording(scenario_run, fem):
     assert summary["test_result"] == rd.test_result_of(data)
     assert summary["omega_z_end"] == arrays["sensor_angular_velocity"][-1, 2]
     assert summary["wall_time_s"] > 0 and summary["max_constraint_residual"] < 1e-8
-    # its own FEMinterface: ARPACK starts from a random vector, so equal to round-off only
-    assert summary["test_result"] == pytest.approx(_run(fem, "fncf", 1e-4)[1]["test_result"], rel=1e-12)
+    # its own FEMinterface: ARPACK starts from a random vector, so the modes agree to round-off only, and the
+    # Newton and projection refresh decisions that follow from them may differ (seen: 1e-12 exceeded)
+    assert summary["test_result"] == pytest.approx(_run(fem, "fncf", 1e-4)[1]["test_result"], rel=1e-9)
     assert (scenario_run / "displacement.png").stat().st_size > 20_000
     exe = Path(sys.executable).with_name("rerun")
     done = subprocess.run([str(exe) if exe.exists() else shutil.which("rerun"), "rrd", "verify",
