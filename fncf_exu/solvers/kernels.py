@@ -254,10 +254,12 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
         rmax = 0.0
         for i in range(nq + nc):
             rmax = max(rmax, abs(r[i]))
-        if rmax <= 1e-15 * (xmax + gmax):
+        if rmax <= 1e-14 * (xmax + gmax):
             break
-        if sweep > 0 and rmax > 0.1 * prev:
-            projection_matrix(q, F, P, A_work)      # stale: rebuild here and start over from x0
+        if sweep > 0 and rmax > 0.5 * prev:
+            if rmax <= 1e-11 * (xmax + gmax):      # stagnates at round-off: converged
+                break
+            projection_matrix(q, F, P, A_work)      # stale: rebuild here and go on from the current iterate
             Ainv[:, :] = np.linalg.inv(A_work)
             rebuilds += 1
         prev = rmax
@@ -468,7 +470,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
             for level in range(2):
                 refreshes += _project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1_table[i],
                                                     F2_table[i], P, Pc, A_work, with_lam, acc, c_acc, g_work,
-                                                    d_work, d2_work, 4 + sweeps)
+                                                    d_work, d2_work, 8 + sweeps)
         elif project and nc > 0:
             for level in range(2):
                 x = v if level == 0 else a
