@@ -245,7 +245,7 @@ class GeneralizedAlpha:
         reference path)."""
         Cq = problem.jacobians(t1, q, np.zeros(problem.nc))[1]
         nq, nc = q.size, Cq.shape[0]
-        A = np.zeros((nq + nc, nq + nc))
+        A = np.zeros((nq + nc, nq + nc), dtype=np.result_type(problem.mass, Cq))   # complex under complex steps
         A[:nq, :nq], A[:nq, nq:], A[nq:, :nq] = problem.mass, Cq.T, Cq
         self.stats.projection_factorizations += 1
         lu = la.lu_factor(A, check_finite=False)
@@ -352,7 +352,7 @@ class GeneralizedAlpha:
         Kt, Cq = problem.jacobians(t1, q, lam)
         self.stats.jacobian_updates += 1
         nq, nc = q.size, Cq.shape[0]
-        J = np.empty((nq + nc, nq + nc))
+        J = np.empty((nq + nc, nq + nc), dtype=np.result_type(Kt, Cq))
         J[:nq, :nq] = problem.mass + (Kt + self.gamma / (self.beta * self.h_of(beta_p)) * problem.damping) / beta_p
         J[:nq, nq:] = Cq.T
         J[nq:, :nq] = Cq
