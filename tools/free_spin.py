@@ -30,11 +30,13 @@ def steady_deflection(model, omega):
 def fncf_free_spin(model, rpm, rho, dt, t_end, form="auto", project=True):
     """(ω_z(t_end), result) of the free FNCF spin; a divergence comes back as (nan, error)."""
     import fncf_exu.system as fs
+    from fncf_exu.items.sensors import SensorBody
     from fncf_exu.errors import SolverDivergenceError
     mbs = fs.MainSystem()
     body = mbs.AddObject(fs.ObjectFNCF(model, form, initialAngularVelocity=[0.0, 0.0, rpm * RPM],
                                        initialModalCoordinates=steady_deflection(model, rpm * RPM)))
     mbs.AddConstraint(fs.PinnedReference(body))
+    spin = mbs.AddSensor(SensorBody(body, "AngularVelocity"))
     mbs.Assemble()
     s = fs.time_step_settings(dt, t_end)
     s.timeIntegration.generalizedAlpha.spectralRadius = rho
@@ -43,8 +45,7 @@ def fncf_free_spin(model, rpm, rho, dt, t_end, form="auto", project=True):
         result = fs.SolveDynamic(mbs, s)
     except SolverDivergenceError as err:
         return float("nan"), err
-    problem, state = result.final_state
-    return fs.angular_velocity_z(problem, state), result
+    return float(result.sensor_values()[mbs.sensors[spin]][-1, -1]), result
 
 
 def table(model, rpms, rhos, dt, t_end, exudyn=True):
