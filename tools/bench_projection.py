@@ -40,8 +40,6 @@ def projection_accuracy(model, sweeps, n_states=20):
     off = GeneralizedAlpha(GeneralizedAlphaSettings(projectVelocityAcceleration=False), NewtonSettings(), engine="numpy")
     exact = GeneralizedAlpha(GeneralizedAlphaSettings(), NewtonSettings(useModifiedNewton=False), engine="numpy")
     compiled = GeneralizedAlpha(GeneralizedAlphaSettings(projectionRefinementSweeps=sweeps), NewtonSettings())
-    from fncf_exu.solvers import kernels
-    kd = problem.kernel_data()
     h = 1e-4
     q0, v0 = problem.initial_coordinates(0.0)
     state = off.initial_state(problem, 0.0, q0, v0)
@@ -54,15 +52,37 @@ def projection_accuracy(model, sweeps, n_states=20):
         c_acc = (1 - off.alpha_f) / (1 - off.alpha_m)
         v_e, a_e, _, _ = exact.project_state(problem, t1, state.q, state.v, state.a, state.acc, state.lam, c_acc)
         v, a, acc, lam = (np.array(x, dtype=float) for x in (state.v, state.a, state.acc, state.lam))
-        Pc, Pq, frame = compiled.projection_columns(problem, t1, state.q)
-        w, dw = problem.drive_rates(t1)
-        kernels.project_state(state.q, v, a, acc, lam, Pc, Pq, frame, problem.drive_angle(t1), w, dw, c_acc, kd.d, kd.r,
-                              kd.L, kd.ma, kd.pairs, kd.n_pin, kd.has_drive, kd.px, kd.py, sweeps)
+        compiled_projection(compiled, problem, t1, state.q, v, a, acc, lam, c_acc, sweeps)
         worst["v"] = max(worst["v"], np.max(np.abs(v - v_e)) / np.max(np.abs(v_e)))
         worst["a"] = max(worst["a"], np.max(np.abs(a - a_e)) / np.max(np.abs(a_e)))
-        g = problem.jacobians(t1, state.q, state.lam)[1] @ state.v + problem.constraint_rate_term(t1, state.q)
+        g = problem.jacobians(t1, state.q, state.lam)[1] @ state.v + problem.velocity_constraint_term(t1, state.q)
         worst["violation_v_before"] = max(worst["violation_v_before"], np.max(np.abs(g)) / np.max(np.abs(state.v)))
     return worst
+
+
+def compiled_projection(solver, problem, t1, q, v, a, acc, lam, c_acc, sweeps):
+    """The kernel's projection branch of ``integrate`` at one state, in place (frame reuse or refined)."""
+    from fncf_exu.solvers import kernels
+    mbs, P, nq, nc = problem.mbs, problem.kernel_data(), q.size, lam.size
+    F = np.ascontiguousarray(problem.F(t1), dtype=float)
+    F1 = np.ascontiguousarray(mbs.function_rates(t1), dtype=float)
+    F2 = np.ascontiguousarray(mbs.function_accelerations(t1), dtype=float)
+    q = np.array(q, dtype=float)
+    g, d, y = np.empty(nc), np.empty(nq + nc), np.empty(nq + nc)
+    if problem._rot[0] < 0:
+        Ainv = solver.projection_inverse(problem, t1, q).copy()
+        A_work = np.empty((nq + nc, nq + nc))
+        for level in range(2):
+            kernels._project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1, F2, P, Ainv, A_work,
+                                           True, acc, c_acc, g, d, y, 4 + sweeps)
+        return
+    Pc, frame = solver.projection_columns(problem, t1, q)
+    px, py = problem._px, problem._py
+    qsel, csel = px < nq, px >= nq
+    for level in range(2):
+        kernels._project_level(v if level == 0 else a, lam, level, q, v, a, F, F1, F2, P, Pc, frame[0],
+                               problem._rot[0], problem._rot[1], px[qsel], py[qsel], px[csel] - nq, py[csel] - nq,
+                               sweeps, True, acc, c_acc, g, d)
 
 
 def main(argv=None):
