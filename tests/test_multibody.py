@@ -79,13 +79,12 @@ def test_rigid_double_pendulum_matches_minimal_coordinates():
 @pytest.mark.parametrize("project", [
     False,
     pytest.param(True, marks=pytest.mark.xfail(strict=True, reason=(
-        "OPEN: with the velocity and acceleration projection (SPEC §10) on a free rigid body in natural coordinates "
-        "the spin picks up a phase error: 2.7e-5 relative RMS over 0.5 s at 7 rad/s, h 1e-4, rho 1 (1.1e-7 without). "
-        "Cause: the modified Newton, not the projection. This body has no frame reuse, so the iteration matrix goes "
-        "stale as C_q = 2ρᵀ turns; the projection makes the predictor so good that most steps pass after ONE "
-        "iteration, where no contraction is measured, so the matrix is never refreshed. Each step then keeps up to "
-        "contractivity × tolerance of position error, and velocity gets γ/(βh) = 2e4 times that. Exact Newton with "
-        "the projection: 8.3e-8, |Δω/ω| 4e-15; modifiedNewtonContractivity 0.03: 4.6e-8")))])
+        "OPEN: with the velocity and acceleration projection (SPEC §10) a free rigid body in natural coordinates "
+        "picks up a phase error: 5.7e-6 relative RMS over 0.5 s at 7 rad/s, h 1e-4, rho 1 (1.1e-7 without). "
+        "Cause: the modified Newton, not the projection (exact Newton with it: 8.3e-8, |dω/ω| 4e-15). Without "
+        "frame reuse the iteration matrix goes stale as C_q = 2ρᵀ turns; each accepted step keeps up to "
+        "contractivity × tolerance of position error and the velocity gets γ/(βh) = 2e4 times that. A stale "
+        "matrix must now show its contraction in a second iteration (2.7e-5 before); contractivity 0.03 gives 4.6e-8")))])
 def test_initial_angular_velocity_of_a_rigid_body_is_a_free_spin(project):
     mbs = fs.MainSystem()
     w = 7.0

@@ -365,7 +365,9 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         norms[0], norms[1], norms[2] = rmax, gmax, err
         if not np.isfinite(err):
             return NOT_FINITE, it, norms
-        if err <= 1.0 and gmax <= ctol:   # increments and constraints: small increments alone let c drift
+        # increments and constraints (small increments alone let c drift); a stale matrix without frame reuse
+        # must show its contraction once (a second iteration) before one increment counts as convergence
+        if err <= 1.0 and gmax <= ctol and (it > 1 or fresh or rot_c >= 0):
             return CONVERGED, it, norms
         contraction = err / err_prev
         err_prev = err
