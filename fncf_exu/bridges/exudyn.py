@@ -67,7 +67,8 @@ def ffrf_interface(model):
     return ObjectFFRFreducedOrderInterface(fem, rigidBodyNodeType='NodeType.RotationRxyz')
 
 
-def _check_inputs(model, loads, probe_node, dt, t_end, spectral_radius, newton_relative_tolerance):
+def check_run(dt, t_end, spectral_radius, newton_relative_tolerance):
+    """The step count of an Exudyn run, after checking its settings (typed errors naming the value)."""
     if not (np.isfinite(dt) and dt > 0):
         raise SettingsError(f"dt must be finite and > 0, got {dt!r}")
     if not (np.isfinite(t_end) and t_end > 0):
@@ -79,6 +80,11 @@ def _check_inputs(model, loads, probe_node, dt, t_end, spectral_radius, newton_r
         raise SettingsError(f"spectral_radius must lie in [0, 1], got {spectral_radius!r}")
     if not (np.isfinite(newton_relative_tolerance) and newton_relative_tolerance > 0):
         raise SettingsError(f"newton_relative_tolerance must be > 0, got {newton_relative_tolerance!r}")
+    return steps
+
+
+def _check_inputs(model, loads, probe_node, dt, t_end, spectral_radius, newton_relative_tolerance):
+    steps = check_run(dt, t_end, spectral_radius, newton_relative_tolerance)
     if not 0 <= int(probe_node) < model.n_nodes:
         raise LoadError(f"probe_node {probe_node!r} outside [0, {model.n_nodes})")
     for load in loads:

@@ -35,18 +35,8 @@ from fncf_exu.multibody_scenarios import PendulumFlexible, SliderCrankFlexible
 
 
 def _check(dt, t_end, spectral_radius, newton_relative_tolerance):
-    if not (np.isfinite(dt) and dt > 0):
-        raise SettingsError(f"dt must be finite and > 0, got {dt!r}")
-    if not (np.isfinite(t_end) and t_end > 0):
-        raise SettingsError(f"t_end must be finite and > 0, got {t_end!r}")
-    steps = int(round(t_end / dt))
-    if steps < 1:
-        raise SettingsError(f"t_end={t_end!r} is shorter than half a step dt={dt!r}")
-    if not 0.0 <= spectral_radius <= 1.0:
-        raise SettingsError(f"spectral_radius must lie in [0, 1], got {spectral_radius!r}")
-    if not (np.isfinite(newton_relative_tolerance) and newton_relative_tolerance > 0):
-        raise SettingsError(f"newton_relative_tolerance must be > 0, got {newton_relative_tolerance!r}")
-    return steps
+    from fncf_exu.bridges.exudyn import check_run
+    return check_run(dt, t_end, spectral_radius, newton_relative_tolerance)
 
 
 def _add_ffrf_body(exu, eii, mbs, model, position, gravity):

@@ -138,6 +138,22 @@ def _acceleration_rows(q, v, a, F, F1, F2, P, out):
 
 
 @njit(cache=True)
+def _level_rows(g_of, q, v, x, F, F1, F2, P, g):
+    """g = the velocity (g_of 0, x = q̇) or acceleration (g_of 1, x = q̈) constraints; returns (|g|∞, |x|∞)."""
+    if g_of == 0:
+        _velocity_rows(q, x, F, F1, P, g)
+    else:
+        _acceleration_rows(q, v, x, F, F1, F2, P, g)
+    gmax = 0.0
+    for i in range(g.size):
+        gmax = max(gmax, abs(g[i]))
+    xmax = 0.0
+    for i in range(x.size):
+        xmax = max(xmax, abs(x[i]))
+    return gmax, xmax
+
+
+@njit(cache=True)
 def projection_matrix(q, F, P, A):
     """A = [[M, C_qᵀ], [C_q, 0]] at q, in place."""
     M = P[0]
@@ -170,16 +186,7 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, Pc, frame_p, rot_c, rot_
     prev = np.inf
     gmax = 0.0
     for sweep in range(1 + sweeps):
-        if g_of == 0:
-            _velocity_rows(q, x, F, F1, P, g)
-        else:
-            _acceleration_rows(q, v, x, F, F1, F2, P, g)
-        gmax = 0.0
-        for i in range(nc):
-            gmax = max(gmax, abs(g[i]))
-        xmax = 0.0
-        for i in range(nq):
-            xmax = max(xmax, abs(x[i]))
+        gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
         if gmax <= 1e-15 * xmax:            # round-off: projected
             return gmax, False
         if sweep > 0 and gmax > 0.5 * prev:
@@ -227,16 +234,7 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
     Returns the number of rebuilds."""
     M = P[0]
     nq, nc = x.size, g.size
-    if g_of == 0:
-        _velocity_rows(q, x, F, F1, P, g)
-    else:
-        _acceleration_rows(q, v, x, F, F1, F2, P, g)
-    xmax = 0.0
-    for i in range(nq):
-        xmax = max(xmax, abs(x[i]))
-    gmax = 0.0
-    for i in range(nc):
-        gmax = max(gmax, abs(g[i]))
+    gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
     if gmax <= 1e-15 * xmax:
         return 0
     x0 = x.copy()
