@@ -60,9 +60,9 @@ def run_multibody(options, out_dir=None):
     out = Path(out_dir)
     np.savez_compressed(out / "result.npz", **arrays)
     from fncf_exu.app.plots import plot_deflection
-    plot_deflection(arrays["t"], main, out / "deflection.png",
-                    title=f"{options.scenario}: {MAIN_SENSOR[options.scenario].replace('_', ' ')} "
-                          f"({options.solver}, dt {options.dt:g} s)")
+    quantity = MAIN_SENSOR[options.scenario].replace("_", " ")
+    plot_deflection(arrays["t"], main, out / "deflection.png", quantity=quantity,
+                    title=f"{options.scenario}: {quantity} ({options.solver}, dt {options.dt:g} s)")
     if options.rerun:
         from fncf_exu.app.recording import write_multibody_recording
         series = {k[len("sensor_"):]: v for k, v in arrays.items() if k.startswith("sensor_")}

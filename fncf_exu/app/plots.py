@@ -47,7 +47,8 @@ def plot_modes(model, path, n_show=6, scale=0.08):
     return path
 
 
-def plot_deflection(t, deflection, path, title="", labels=("x", "y"), window=None, window_label="one load period"):
+def plot_deflection(t, deflection, path, title="", labels=("x", "y"), window=None, window_label="one load period",
+                    quantity="probe deflection"):
     """Body-frame probe deflection over time, in mm, as a PNG.
 
     A run longer than 8 ``window`` s is drawn as its envelope (min and max per bin) beside a zoom on its
@@ -85,7 +86,7 @@ def plot_deflection(t, deflection, path, title="", labels=("x", "y"), window=Non
         for k in range(3):
             ax.plot(t, mm[:, k], lw=0.8, color=colors[k], alpha=1 if k < 2 else 0.5, label=names[k])
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("probe deflection [mm]")
+    ax.set_ylabel(f"{quantity} [mm]")
     ax.grid(alpha=0.3)
     fig.suptitle(title, fontsize=8, wrap=True)
     handles, texts = ax.get_legend_handles_labels()
