@@ -278,3 +278,12 @@ def test_scenario_scripts_run_and_report_physics(script, capsys):
     mbs, result = module["main"](["--t-end", "0.1"])
     assert np.nanmax(result.constraint_residual) <= 1e-10
     assert "max constraint residual" in capsys.readouterr().out
+
+
+def test_initial_state_that_violates_a_joint_is_an_error():
+    mbs = fs.MainSystem()
+    g = mbs.AddObject(fs.ObjectGround())
+    p = mbs.AddObject(fs.ObjectMassPoint2D(physicsMass=1.0, referencePosition=(1.0, 0.0)))
+    mbs.AddObject(RevoluteJoint2D((mbs.AddMarker(MarkerBodyPosition(g, (0.0, 0.0))), mbs.AddMarker(MarkerBodyPosition(p)))))
+    with pytest.raises(SettingsError, match=r"violates constraint rows \[0\] by up to 1 .*RevoluteJoint2D 2"):
+        fs.SolveDynamic(mbs, settings(1e-3, 0.01))

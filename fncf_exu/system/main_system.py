@@ -658,6 +658,20 @@ class Result:
             self.mbs.sensor_data[s] = np.column_stack([self.t[:self.completed], value])
 
 
+def _check_initial_state(mbs, problem, t0, q0, tolerance=1e-8):
+    """The bodies' initial positions must satisfy the constraints (the solver corrects round-off, not a
+    misplaced body): name the rows and their items."""
+    c = np.abs(problem.constraints(t0, q0))
+    bad = np.flatnonzero(c > tolerance)
+    if bad.size:
+        rows = problem.arrays.keep_c[bad]
+        owners = sorted({f"{type(mbs.full.row_owner[r]).__name__} {mbs.item_number(mbs.full.row_owner[r])}"
+                         for r in rows})
+        raise SettingsError(f"the initial state violates constraint rows {rows.tolist()[:8]} by up to "
+                            f"{float(c.max()):.3g} at t={t0!r} ({', '.join(owners)}): place the bodies "
+                            f"(referencePosition, referenceRotation) where their joints hold")
+
+
 def _frame_derivatives(spec, theta):
     """(dρ/dθ, d²ρ/dθ²) of a rotation by θ about z, in the form's ρ."""
     from fncf_exu.items.object_fncf import _rotation_rate
@@ -799,6 +813,7 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
         start = 0
         problem = mbs.problem(basis.initial_active())
         q0, v0 = problem.initial_coordinates(t0)
+        _check_initial_state(mbs, problem, t0, q0)
         state = solver.initial_state(problem, t0, q0, v0)
     else:
         start, problem, state = checkpoints.restore(resume, result, basis, t0)
