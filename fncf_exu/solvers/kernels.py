@@ -299,7 +299,86 @@ def active_functions(F):
 @njit(cache=True)
 def work_arrays(nq, nc):
     n = nq + nc
-    return np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4)
+    return (np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4),
+            np.empty((nq, nq)), np.zeros(1))
+
+
+@njit(cache=True)
+def _constant_block_inverse(P, beta_p, gamma_p, A0inv, state):
+    """A0⁻¹, A0 = M + (K + γ'D)/β' (constant for a run); state[0] = 1 usable, −1 singular (then full inverses)."""
+    M, k_r, k_c, k_v, d_r, d_c, d_v = P[0], P[1], P[2], P[3], P[4], P[5], P[6]
+    A0 = M.copy()
+    for t in range(k_r.size):
+        A0[k_r[t], k_c[t]] += k_v[t] / beta_p
+    for t in range(d_r.size):
+        A0[d_r[t], d_c[t]] += gamma_p * d_v[t] / beta_p
+    state[0] = -1.0
+    if not np.all(np.isfinite(A0)) or np.linalg.matrix_rank(A0) < A0.shape[0]:
+        return
+    A0inv[:, :] = np.linalg.inv(A0)
+    err = np.abs(A0 @ A0inv - np.eye(A0.shape[0])).max()
+    if np.isfinite(err) and err <= 1e-8:
+        state[0] = 1.0
+
+
+@njit(cache=True)
+def schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv):
+    """J⁻¹ of :func:`iteration_matrix` from the constant A0⁻¹: the λ-Hessian as a Woodbury update on its few
+    coordinates, the constraint rows as a Schur complement (nc × nc), ~nnz(C)·nq + nq²·nc + nc³ instead of
+    (nq + nc)³. Returns False (Jinv untouched) where that does not pay: loads linear in q active."""
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    ql_ptr = P[21]
+    for f in active_fns:
+        if ql_ptr[f + 1] > ql_ptr[f]:
+            return False
+    nq, nc = q.size, lam.size
+    # A⁻¹ = A0⁻¹ − A0⁻¹[:, S] (I + E A0⁻¹[S, S])⁻¹ E A0⁻¹[S, :], E = H(λ)/β' on the coordinates S
+    pos = np.full(nq, -1, dtype=np.int64)
+    s = 0
+    for t in range(cq_row.size):
+        if lam[cq_row[t]] != 0.0:
+            for j in (cq_j[t], cq_k[t]):
+                if pos[j] < 0:
+                    pos[j] = s
+                    s += 1
+    if s > 0:
+        idx = np.empty(s, dtype=np.int64)
+        for j in range(nq):
+            if pos[j] >= 0:
+                idx[pos[j]] = j
+        E = np.zeros((s, s))
+        for t in range(cq_row.size):
+            w = cq_coef[t] * lam[cq_row[t]] / beta_p
+            if w != 0.0:
+                E[pos[cq_j[t]], pos[cq_k[t]]] += w
+                E[pos[cq_k[t]], pos[cq_j[t]]] += w
+        rows = np.empty((s, nq))
+        for a in range(s):
+            rows[a] = A0inv[idx[a]]
+        T = np.eye(s) + E @ rows[:, idx]
+        X = np.linalg.solve(T, E @ rows)
+        cols = np.empty((nq, s))
+        for a in range(s):
+            cols[:, a] = A0inv[:, idx[a]]
+        Ainv = A0inv - cols @ X
+    else:
+        Ainv = A0inv.copy()
+    C = np.zeros((nc, nq))
+    for t in range(cq_row.size):
+        C[cq_row[t], cq_j[t]] += cq_coef[t] * q[cq_k[t]]
+        C[cq_row[t], cq_k[t]] += cq_coef[t] * q[cq_j[t]]
+    for t in range(cl_row.size):
+        C[cl_row[t], cl_j[t]] += cl_coef[t] * F[cl_fn[t]]
+    W = Ainv @ C.T                        # A⁻¹ C_qᵀ
+    V = C @ Ainv                          # C_q A⁻¹
+    Sinv = np.linalg.inv(C @ W)
+    SV = Sinv @ V
+    Jinv[:nq, :nq] = Ainv - W @ SV
+    Jinv[:nq, nq:] = W @ Sinv
+    Jinv[nq:, :nq] = SV
+    Jinv[nq:, nq:] = -Sinv
+    return True
 
 
 @njit(cache=True)
@@ -320,7 +399,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     rtol, atol, contractivity, gamma_p, ctol = floats[6], floats[7], floats[8], floats[9], floats[10]
     nq = a.size
     n = nq + lam.size
-    rhs, q, v, dx, res, c, norms = work
+    rhs, q, v, dx, res, c, norms, A0inv, a0_state = work
     err_prev = np.inf
     norms[:] = 0.0
     for it in range(1, max_iter + 1):
@@ -374,9 +453,12 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
                 return REFRESH, it, norms
             for i in range(nq):        # the iterate's q, λ: rebuild the matrix there
                 q[i] = q_base[i] + h * h * bt * (acc_base[i] + c_acc * a[i])
-            J = np.empty((n, n))
-            iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J)
-            Jinv[:, :] = np.linalg.inv(J)
+            if a0_state[0] == 0.0:
+                _constant_block_inverse(P, beta_p, gamma_p, A0inv, a0_state)
+            if not (a0_state[0] > 0.0 and schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv)):
+                J = np.empty((n, n))
+                iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J)
+                Jinv[:, :] = np.linalg.inv(J)
             norms[3] += 1.0
             fresh = True
             err_prev = np.inf
