@@ -176,6 +176,83 @@ def projection_matrix(q, F, P, A):
 
 
 @njit(cache=True)
+def projection_constants(P, nq, enabled):
+    """(state, M_RR⁻¹, R, Z) for :func:`projection_inverse`: Z the coordinates without mass (rows and columns
+    of M zero: FNCF δ), R the rest; state[0] = 1 if M_RR is regular, else −1 (full inverses)."""
+    M = P[0]
+    state = -np.ones(1)
+    if not enabled:
+        return state, np.empty((0, 0)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+    massless = np.zeros(nq, dtype=np.bool_)
+    for i in range(nq):
+        massless[i] = np.all(M[i] == 0.0) and np.all(M[:, i] == 0.0)
+    Z = np.where(massless)[0]
+    R = np.where(~massless)[0]
+    M_RR = np.empty((R.size, R.size))
+    for a in range(R.size):
+        for b in range(R.size):
+            M_RR[a, b] = M[R[a], R[b]]
+    if R.size == 0 or not np.all(np.isfinite(M_RR)) or np.linalg.matrix_rank(M_RR) < R.size:
+        return state, np.empty((0, 0)), R, Z
+    Minv = np.linalg.inv(M_RR)
+    err = np.abs(M_RR @ Minv - np.eye(R.size)).max()
+    if np.isfinite(err) and err <= 1e-8:
+        state[0] = 1.0
+    return state, Minv, R, Z
+
+
+@njit(cache=True)
+def projection_inverse(q, F, P, pconst, Ainv, A_work):
+    """Ainv = [[M, C_qᵀ], [C_q, 0]]⁻¹ at q, in place: with M_RR⁻¹ constant, only the Schur complement
+    [[0, C_Zᵀ], [C_Z, −C_R M_RR⁻¹ C_Rᵀ]] ((nz + nc)², z the massless coordinates) is inverted; a full inverse
+    where M has no such structure."""
+    state, Minv, R, Z = pconst
+    if state[0] <= 0.0:
+        projection_matrix(q, F, P, A_work)
+        Ainv[:, :] = np.linalg.inv(A_work)
+        return
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    nq = q.size
+    nc = Ainv.shape[0] - nq
+    nr, nz = R.size, Z.size
+    m = nz + nc
+    C = np.zeros((nc, nq))
+    for t in range(cq_row.size):
+        C[cq_row[t], cq_j[t]] += cq_coef[t] * q[cq_k[t]]
+        C[cq_row[t], cq_k[t]] += cq_coef[t] * q[cq_j[t]]
+    for t in range(cl_row.size):
+        C[cl_row[t], cl_j[t]] += cl_coef[t] * F[cl_fn[t]]
+    C_R = np.empty((nc, nr))
+    for a in range(nr):
+        C_R[:, a] = C[:, R[a]]
+    W = Minv @ C_R.T                      # M_RR⁻¹ C_Rᵀ
+    S = np.zeros((m, m))
+    for a in range(nz):
+        for r in range(nc):
+            S[a, nz + r] = C[r, Z[a]]
+            S[nz + r, a] = C[r, Z[a]]
+    S[nz:, nz:] = -(C_R @ W)
+    Sinv = np.linalg.inv(S)
+    WS = W @ Sinv[nz:, :]                 # M⁻¹Bᵀ S⁻¹, Bᵀ = [0 | C_Rᵀ]
+    top = Minv + WS[:, nz:] @ W.T
+    pos = np.empty(m, dtype=np.int64)     # the (Z, constraint) unknowns in Ainv
+    for a in range(nz):
+        pos[a] = Z[a]
+    for r in range(nc):
+        pos[nz + r] = nq + r
+    for a in range(nr):
+        for b in range(nr):
+            Ainv[R[a], R[b]] = top[a, b]
+        for b in range(m):
+            Ainv[R[a], pos[b]] = -WS[a, b]
+            Ainv[pos[b], R[a]] = -WS[a, b]
+    for a in range(m):
+        for b in range(m):
+            Ainv[pos[a], pos[b]] = Sinv[a, b]
+
+
+@njit(cache=True)
 def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, Pc, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
                    with_lam, acc, c_acc, g, d):
     """One mass-orthogonal projection: x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)], g the
@@ -227,7 +304,7 @@ def _transpose_times(q, mu, F, P, out):
 
 @njit(cache=True)
 def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_lam, acc, c_acc, g, r, y,
-                           max_sweeps):
+                           max_sweeps, pconst):
     """The same projection without frame reuse: iterative refinement on the full residual of
     [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)] with a possibly stale inverse, which converges to the exact
     (mass-orthogonal) projection; a stale inverse that contracts too slowly is rebuilt at q, in place.
@@ -257,8 +334,7 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
         if sweep > 0 and rmax > 0.5 * prev:
             if rmax <= 1e-11 * (xmax + gmax):      # stagnates at round-off: converged
                 break
-            projection_matrix(q, F, P, A_work)      # stale: rebuild here and go on from the current iterate
-            Ainv[:, :] = np.linalg.inv(A_work)
+            projection_inverse(q, F, P, pconst, Ainv, A_work)   # stale: rebuild here, go on from the iterate
             rebuilds += 1
         prev = rmax
         y[:] = Ainv @ r
@@ -517,6 +593,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     d_work = np.empty(nq + nc)
     d2_work = np.empty(nq + nc)
     A_work = np.empty((nq + nc, nq + nc)) if (project and ints[0] < 0) else np.empty((0, 0))
+    pconst = projection_constants(P, nq, project and ints[0] < 0)
     n_load = 0
     load_fns = np.empty(modal_patterns.shape[0], dtype=np.int64)   # columns that load the basis body's modes
     for j in range(modal_patterns.shape[0]):
@@ -552,7 +629,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
             for level in range(2):
                 refreshes += _project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1_table[i],
                                                     F2_table[i], P, Pc, A_work, with_lam, acc, c_acc, g_work,
-                                                    d_work, d2_work, 8 + sweeps)
+                                                    d_work, d2_work, 8 + sweeps, pconst)
         elif project and nc > 0:
             for level in range(2):
                 x = v if level == 0 else a
