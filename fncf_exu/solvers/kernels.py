@@ -14,6 +14,7 @@ from numba import njit
 
 CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE = 0, 1, 2, 3, 4, 5
 DONE, SELECT = 10, 11
+REBUILD_THETA = 0.5
 
 
 @njit(cache=True)
@@ -319,19 +320,22 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
     rebuilds = 0
     prev = np.inf
     for sweep in range(max_sweeps):
-        _transpose_times(q, mu, F, P, y[:nq])
-        r[:nq] = -(M @ (x - x0)) - y[:nq]
-        if g_of == 0:
-            _velocity_rows(q, x, F, F1, P, g)
+        if sweep == 0:                  # x = x0, μ = 0: g is that of the entry
+            r[:nq] = 0.0
         else:
-            _acceleration_rows(q, v, x, F, F1, F2, P, g)
+            _transpose_times(q, mu, F, P, y[:nq])
+            r[:nq] = -(M @ (x - x0)) - y[:nq]
+            if g_of == 0:
+                _velocity_rows(q, x, F, F1, P, g)
+            else:
+                _acceleration_rows(q, v, x, F, F1, F2, P, g)
         r[nq:] = -g
         rmax = 0.0
         for i in range(nq + nc):
             rmax = max(rmax, abs(r[i]))
         if rmax <= 1e-14 * (xmax + gmax):
             break
-        if sweep > 0 and rmax > 0.5 * prev:
+        if sweep > 0 and rmax > REBUILD_THETA * prev:
             if rmax <= 1e-11 * (xmax + gmax):      # stagnates at round-off: converged
                 break
             projection_inverse(q, F, P, pconst, Ainv, A_work)   # stale: rebuild here, go on from the iterate
