@@ -14,7 +14,10 @@ from numba import njit
 
 CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE = 0, 1, 2, 3, 4, 5
 DONE, SELECT = 10, 11
-REBUILD_THETA = 0.5
+# without frame reuse a refresh (Schur complement, :func:`schur_inverse`) costs a few iterations: refresh a
+# stale matrix already at this contraction, below newton.modifiedNewtonContractivity (7.6 → 5.5 iterations per
+# step on pendulum-flexible)
+STALE_REFRESH_CONTRACTION = 0.1
 
 
 @njit(cache=True)
@@ -195,7 +198,7 @@ def projection_constants(P, nq, enabled):
             M_RR[a, b] = M[R[a], R[b]]
     if R.size == 0 or not np.all(np.isfinite(M_RR)) or np.linalg.matrix_rank(M_RR) < R.size:
         return state, np.empty((0, 0)), R, Z
-    Minv = np.linalg.inv(M_RR)
+    Minv = np.ascontiguousarray(np.linalg.inv(M_RR))
     err = np.abs(M_RR @ Minv - np.eye(R.size)).max()
     if np.isfinite(err) and err <= 1e-8:
         state[0] = 1.0
@@ -227,7 +230,7 @@ def projection_inverse(q, F, P, pconst, Ainv, A_work):
     C_R = np.empty((nc, nr))
     for a in range(nr):
         C_R[:, a] = C[:, R[a]]
-    W = Minv @ C_R.T                      # M_RR⁻¹ C_Rᵀ
+    W = Minv @ np.ascontiguousarray(C_R.T)   # M_RR⁻¹ C_Rᵀ
     S = np.zeros((m, m))
     for a in range(nz):
         for r in range(nc):
@@ -235,8 +238,8 @@ def projection_inverse(q, F, P, pconst, Ainv, A_work):
             S[nz + r, a] = C[r, Z[a]]
     S[nz:, nz:] = -(C_R @ W)
     Sinv = np.linalg.inv(S)
-    WS = W @ Sinv[nz:, :]                 # M⁻¹Bᵀ S⁻¹, Bᵀ = [0 | C_Rᵀ]
-    top = Minv + WS[:, nz:] @ W.T
+    WS = W @ np.ascontiguousarray(Sinv[nz:, :])   # M⁻¹Bᵀ S⁻¹, Bᵀ = [0 | C_Rᵀ]
+    top = Minv + np.ascontiguousarray(WS[:, nz:]) @ np.ascontiguousarray(W.T)
     pos = np.empty(m, dtype=np.int64)     # the (Z, constraint) unknowns in Ainv
     for a in range(nz):
         pos[a] = Z[a]
@@ -335,7 +338,7 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
             rmax = max(rmax, abs(r[i]))
         if rmax <= 1e-14 * (xmax + gmax):
             break
-        if sweep > 0 and rmax > REBUILD_THETA * prev:
+        if sweep > 0 and rmax > 0.5 * prev:
             if rmax <= 1e-11 * (xmax + gmax):      # stagnates at round-off: converged
                 break
             projection_inverse(q, F, P, pconst, Ainv, A_work)   # stale: rebuild here, go on from the iterate
@@ -450,7 +453,7 @@ def schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv):
         C[cq_row[t], cq_k[t]] += cq_coef[t] * q[cq_j[t]]
     for t in range(cl_row.size):
         C[cl_row[t], cl_j[t]] += cl_coef[t] * F[cl_fn[t]]
-    W = Ainv @ C.T                        # A⁻¹ C_qᵀ
+    W = Ainv @ np.ascontiguousarray(C.T)  # A⁻¹ C_qᵀ
     V = C @ Ainv                          # C_q A⁻¹
     Sinv = np.linalg.inv(C @ W)
     SV = Sinv @ V
@@ -471,7 +474,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
     the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
-    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms) of
+    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms, A0⁻¹, its state) of
     :func:`work_arrays`, reused across steps.
     """
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
@@ -528,7 +531,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             return CONVERGED, it, norms
         contraction = err / err_prev
         err_prev = err
-        if contraction > contractivity and not fresh:
+        if (contraction > contractivity or (rot_c < 0 and contraction > STALE_REFRESH_CONTRACTION)) and not fresh:
             if rot_c >= 0:
                 return REFRESH, it, norms
             for i in range(nq):        # the iterate's q, λ: rebuild the matrix there
