@@ -14,6 +14,10 @@ from numba import njit
 
 CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE = 0, 1, 2, 3, 4, 5
 DONE, SELECT = 10, 11
+# without frame reuse a refresh (Schur complement, :func:`schur_inverse`) costs a few iterations: refresh a
+# stale matrix already at this contraction, below newton.modifiedNewtonContractivity (7.6 → 5.5 iterations per
+# step on pendulum-flexible)
+STALE_REFRESH_CONTRACTION = 0.1
 
 
 @njit(cache=True)
@@ -176,6 +180,83 @@ def projection_matrix(q, F, P, A):
 
 
 @njit(cache=True)
+def projection_constants(P, nq, enabled):
+    """(state, M_RR⁻¹, R, Z) for :func:`projection_inverse`: Z the coordinates without mass (rows and columns
+    of M zero: FNCF δ), R the rest; state[0] = 1 if M_RR is regular, else −1 (full inverses)."""
+    M = P[0]
+    state = -np.ones(1)
+    if not enabled:
+        return state, np.empty((0, 0)), np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64)
+    massless = np.zeros(nq, dtype=np.bool_)
+    for i in range(nq):
+        massless[i] = np.all(M[i] == 0.0) and np.all(M[:, i] == 0.0)
+    Z = np.where(massless)[0]
+    R = np.where(~massless)[0]
+    M_RR = np.empty((R.size, R.size))
+    for a in range(R.size):
+        for b in range(R.size):
+            M_RR[a, b] = M[R[a], R[b]]
+    if R.size == 0 or not np.all(np.isfinite(M_RR)) or np.linalg.matrix_rank(M_RR) < R.size:
+        return state, np.empty((0, 0)), R, Z
+    Minv = np.ascontiguousarray(np.linalg.inv(M_RR))
+    err = np.abs(M_RR @ Minv - np.eye(R.size)).max()
+    if np.isfinite(err) and err <= 1e-8:
+        state[0] = 1.0
+    return state, Minv, R, Z
+
+
+@njit(cache=True)
+def projection_inverse(q, F, P, pconst, Ainv, A_work):
+    """Ainv = [[M, C_qᵀ], [C_q, 0]]⁻¹ at q, in place: with M_RR⁻¹ constant, only the Schur complement
+    [[0, C_Zᵀ], [C_Z, −C_R M_RR⁻¹ C_Rᵀ]] ((nz + nc)², z the massless coordinates) is inverted; a full inverse
+    where M has no such structure."""
+    state, Minv, R, Z = pconst
+    if state[0] <= 0.0:
+        projection_matrix(q, F, P, A_work)
+        Ainv[:, :] = np.linalg.inv(A_work)
+        return
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    nq = q.size
+    nc = Ainv.shape[0] - nq
+    nr, nz = R.size, Z.size
+    m = nz + nc
+    C = np.zeros((nc, nq))
+    for t in range(cq_row.size):
+        C[cq_row[t], cq_j[t]] += cq_coef[t] * q[cq_k[t]]
+        C[cq_row[t], cq_k[t]] += cq_coef[t] * q[cq_j[t]]
+    for t in range(cl_row.size):
+        C[cl_row[t], cl_j[t]] += cl_coef[t] * F[cl_fn[t]]
+    C_R = np.empty((nc, nr))
+    for a in range(nr):
+        C_R[:, a] = C[:, R[a]]
+    W = Minv @ np.ascontiguousarray(C_R.T)   # M_RR⁻¹ C_Rᵀ
+    S = np.zeros((m, m))
+    for a in range(nz):
+        for r in range(nc):
+            S[a, nz + r] = C[r, Z[a]]
+            S[nz + r, a] = C[r, Z[a]]
+    S[nz:, nz:] = -(C_R @ W)
+    Sinv = np.linalg.inv(S)
+    WS = W @ np.ascontiguousarray(Sinv[nz:, :])   # M⁻¹Bᵀ S⁻¹, Bᵀ = [0 | C_Rᵀ]
+    top = Minv + np.ascontiguousarray(WS[:, nz:]) @ np.ascontiguousarray(W.T)
+    pos = np.empty(m, dtype=np.int64)     # the (Z, constraint) unknowns in Ainv
+    for a in range(nz):
+        pos[a] = Z[a]
+    for r in range(nc):
+        pos[nz + r] = nq + r
+    for a in range(nr):
+        for b in range(nr):
+            Ainv[R[a], R[b]] = top[a, b]
+        for b in range(m):
+            Ainv[R[a], pos[b]] = -WS[a, b]
+            Ainv[pos[b], R[a]] = -WS[a, b]
+    for a in range(m):
+        for b in range(m):
+            Ainv[pos[a], pos[b]] = Sinv[a, b]
+
+
+@njit(cache=True)
 def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, Pc, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
                    with_lam, acc, c_acc, g, d):
     """One mass-orthogonal projection: x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)], g the
@@ -227,7 +308,7 @@ def _transpose_times(q, mu, F, P, out):
 
 @njit(cache=True)
 def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_lam, acc, c_acc, g, r, y,
-                           max_sweeps):
+                           max_sweeps, pconst):
     """The same projection without frame reuse: iterative refinement on the full residual of
     [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)] with a possibly stale inverse, which converges to the exact
     (mass-orthogonal) projection; a stale inverse that contracts too slowly is rebuilt at q, in place.
@@ -242,12 +323,15 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
     rebuilds = 0
     prev = np.inf
     for sweep in range(max_sweeps):
-        _transpose_times(q, mu, F, P, y[:nq])
-        r[:nq] = -(M @ (x - x0)) - y[:nq]
-        if g_of == 0:
-            _velocity_rows(q, x, F, F1, P, g)
+        if sweep == 0:                  # x = x0, μ = 0: g is that of the entry
+            r[:nq] = 0.0
         else:
-            _acceleration_rows(q, v, x, F, F1, F2, P, g)
+            _transpose_times(q, mu, F, P, y[:nq])
+            r[:nq] = -(M @ (x - x0)) - y[:nq]
+            if g_of == 0:
+                _velocity_rows(q, x, F, F1, P, g)
+            else:
+                _acceleration_rows(q, v, x, F, F1, F2, P, g)
         r[nq:] = -g
         rmax = 0.0
         for i in range(nq + nc):
@@ -257,8 +341,7 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
         if sweep > 0 and rmax > 0.5 * prev:
             if rmax <= 1e-11 * (xmax + gmax):      # stagnates at round-off: converged
                 break
-            projection_matrix(q, F, P, A_work)      # stale: rebuild here and go on from the current iterate
-            Ainv[:, :] = np.linalg.inv(A_work)
+            projection_inverse(q, F, P, pconst, Ainv, A_work)   # stale: rebuild here, go on from the iterate
             rebuilds += 1
         prev = rmax
         y[:] = Ainv @ r
@@ -299,7 +382,86 @@ def active_functions(F):
 @njit(cache=True)
 def work_arrays(nq, nc):
     n = nq + nc
-    return np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4)
+    return (np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4),
+            np.empty((nq, nq)), np.zeros(1))
+
+
+@njit(cache=True)
+def _constant_block_inverse(P, beta_p, gamma_p, A0inv, state):
+    """A0⁻¹, A0 = M + (K + γ'D)/β' (constant for a run); state[0] = 1 usable, −1 singular (then full inverses)."""
+    M, k_r, k_c, k_v, d_r, d_c, d_v = P[0], P[1], P[2], P[3], P[4], P[5], P[6]
+    A0 = M.copy()
+    for t in range(k_r.size):
+        A0[k_r[t], k_c[t]] += k_v[t] / beta_p
+    for t in range(d_r.size):
+        A0[d_r[t], d_c[t]] += gamma_p * d_v[t] / beta_p
+    state[0] = -1.0
+    if not np.all(np.isfinite(A0)) or np.linalg.matrix_rank(A0) < A0.shape[0]:
+        return
+    A0inv[:, :] = np.linalg.inv(A0)
+    err = np.abs(A0 @ A0inv - np.eye(A0.shape[0])).max()
+    if np.isfinite(err) and err <= 1e-8:
+        state[0] = 1.0
+
+
+@njit(cache=True)
+def schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv):
+    """J⁻¹ of :func:`iteration_matrix` from the constant A0⁻¹: the λ-Hessian as a Woodbury update on its few
+    coordinates, the constraint rows as a Schur complement (nc × nc), ~nnz(C)·nq + nq²·nc + nc³ instead of
+    (nq + nc)³. Returns False (Jinv untouched) where that does not pay: loads linear in q active."""
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    ql_ptr = P[21]
+    for f in active_fns:
+        if ql_ptr[f + 1] > ql_ptr[f]:
+            return False
+    nq, nc = q.size, lam.size
+    # A⁻¹ = A0⁻¹ − A0⁻¹[:, S] (I + E A0⁻¹[S, S])⁻¹ E A0⁻¹[S, :], E = H(λ)/β' on the coordinates S
+    pos = np.full(nq, -1, dtype=np.int64)
+    s = 0
+    for t in range(cq_row.size):
+        if lam[cq_row[t]] != 0.0:
+            for j in (cq_j[t], cq_k[t]):
+                if pos[j] < 0:
+                    pos[j] = s
+                    s += 1
+    if s > 0:
+        idx = np.empty(s, dtype=np.int64)
+        for j in range(nq):
+            if pos[j] >= 0:
+                idx[pos[j]] = j
+        E = np.zeros((s, s))
+        for t in range(cq_row.size):
+            w = cq_coef[t] * lam[cq_row[t]] / beta_p
+            if w != 0.0:
+                E[pos[cq_j[t]], pos[cq_k[t]]] += w
+                E[pos[cq_k[t]], pos[cq_j[t]]] += w
+        rows = np.empty((s, nq))
+        for a in range(s):
+            rows[a] = A0inv[idx[a]]
+        T = np.eye(s) + E @ rows[:, idx]
+        X = np.linalg.solve(T, E @ rows)
+        cols = np.empty((nq, s))
+        for a in range(s):
+            cols[:, a] = A0inv[:, idx[a]]
+        Ainv = A0inv - cols @ X
+    else:
+        Ainv = A0inv.copy()
+    C = np.zeros((nc, nq))
+    for t in range(cq_row.size):
+        C[cq_row[t], cq_j[t]] += cq_coef[t] * q[cq_k[t]]
+        C[cq_row[t], cq_k[t]] += cq_coef[t] * q[cq_j[t]]
+    for t in range(cl_row.size):
+        C[cl_row[t], cl_j[t]] += cl_coef[t] * F[cl_fn[t]]
+    W = Ainv @ np.ascontiguousarray(C.T)  # A⁻¹ C_qᵀ
+    V = C @ Ainv                          # C_q A⁻¹
+    Sinv = np.linalg.inv(C @ W)
+    SV = Sinv @ V
+    Jinv[:nq, :nq] = Ainv - W @ SV
+    Jinv[:nq, nq:] = W @ Sinv
+    Jinv[nq:, :nq] = SV
+    Jinv[nq:, nq:] = -Sinv
+    return True
 
 
 @njit(cache=True)
@@ -312,7 +474,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
     the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
-    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms) of
+    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms, A0⁻¹, its state) of
     :func:`work_arrays`, reused across steps.
     """
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
@@ -320,7 +482,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     rtol, atol, contractivity, gamma_p, ctol = floats[6], floats[7], floats[8], floats[9], floats[10]
     nq = a.size
     n = nq + lam.size
-    rhs, q, v, dx, res, c, norms = work
+    rhs, q, v, dx, res, c, norms, A0inv, a0_state = work
     err_prev = np.inf
     norms[:] = 0.0
     for it in range(1, max_iter + 1):
@@ -369,14 +531,17 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             return CONVERGED, it, norms
         contraction = err / err_prev
         err_prev = err
-        if contraction > contractivity and not fresh:
+        if (contraction > contractivity or (rot_c < 0 and contraction > STALE_REFRESH_CONTRACTION)) and not fresh:
             if rot_c >= 0:
                 return REFRESH, it, norms
             for i in range(nq):        # the iterate's q, λ: rebuild the matrix there
                 q[i] = q_base[i] + h * h * bt * (acc_base[i] + c_acc * a[i])
-            J = np.empty((n, n))
-            iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J)
-            Jinv[:, :] = np.linalg.inv(J)
+            if a0_state[0] == 0.0:
+                _constant_block_inverse(P, beta_p, gamma_p, A0inv, a0_state)
+            if not (a0_state[0] > 0.0 and schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv)):
+                J = np.empty((n, n))
+                iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J)
+                Jinv[:, :] = np.linalg.inv(J)
             norms[3] += 1.0
             fresh = True
             err_prev = np.inf
@@ -435,6 +600,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     d_work = np.empty(nq + nc)
     d2_work = np.empty(nq + nc)
     A_work = np.empty((nq + nc, nq + nc)) if (project and ints[0] < 0) else np.empty((0, 0))
+    pconst = projection_constants(P, nq, project and ints[0] < 0)
     n_load = 0
     load_fns = np.empty(modal_patterns.shape[0], dtype=np.int64)   # columns that load the basis body's modes
     for j in range(modal_patterns.shape[0]):
@@ -470,7 +636,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
             for level in range(2):
                 refreshes += _project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1_table[i],
                                                     F2_table[i], P, Pc, A_work, with_lam, acc, c_acc, g_work,
-                                                    d_work, d2_work, 8 + sweeps)
+                                                    d_work, d2_work, 8 + sweeps, pconst)
         elif project and nc > 0:
             for level in range(2):
                 x = v if level == 0 else a
