@@ -76,11 +76,11 @@ def compiled_projection(solver, problem, t1, q, v, a, acc, lam, c_acc, sweeps):
             kernels._project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1, F2, P, Ainv, A_work,
                                            True, acc, c_acc, g, d, y, 4 + sweeps)
         return
-    Pc, frame = solver.projection_columns(problem, t1, q)
+    Pc, frame, split = solver.projection_columns(problem, t1, q)
     px, py = problem._px, problem._py
     qsel, csel = px < nq, px >= nq
     for level in range(2):
-        kernels._project_level(v if level == 0 else a, lam, level, q, v, a, F, F1, F2, P, Pc, frame[0],
+        kernels._project_level(v if level == 0 else a, lam, level, q, v, a, F, F1, F2, P, split, frame[0],
                                problem._rot[0], problem._rot[1], px[qsel], py[qsel], px[csel] - nq, py[csel] - nq,
                                sweeps, True, acc, c_acc, g, d)
 

@@ -260,9 +260,10 @@ class GeneralizedAlpha:
         return v, a + da, acc + c_acc * da, lam + dlam
 
     def projection_columns(self, problem, t1, q):
-        """(Pc, frame angle): the constraint columns [:, nq:] of [[M, C_qᵀ], [C_q, 0]]⁻¹, C-contiguous, for the
-        compiled projection. Like the iteration matrix: one per active set, the principal submatrix of a
-        full-set template, rotated by the kernel where the frame reuse holds."""
+        """(Pc, frame angle, split): the constraint columns [:, nq:] of [[M, C_qᵀ], [C_q, 0]]⁻¹, C-contiguous, and
+        their dense/sparse split (:func:`fncf_exu.solvers.kernels.split_columns`) for the compiled projection.
+        Like the iteration matrix: one per active set, the principal submatrix of a full-set template, rotated
+        by the kernel where the frame reuse holds."""
         key = (problem.key, "projection-columns")
         cached = self.cache.get(key)
         if cached is not None:
@@ -280,7 +281,9 @@ class GeneralizedAlpha:
         S = problem.unknown_index
         self.stats.projection_factorizations += 1
         inverse = la.inv(A_full[np.ix_(S, S)], check_finite=False)
-        cached = (np.ascontiguousarray(inverse[:, nq:]), np.array([frame]))
+        from fncf_exu.solvers import kernels
+        Pc = np.ascontiguousarray(inverse[:, nq:])
+        cached = (Pc, np.array([frame]), kernels.split_columns(Pc, nq))
         self.cache.put(key, cached)
         return cached
 

@@ -175,39 +175,91 @@ def projection_matrix(q, F, P, A):
         A[j, r] += cf
 
 
+def split_columns(Pc, nq, dense_fraction=0.25):
+    """``Pc`` as (Dᵀ, D rows, D columns, D rows < nq, sparse rows, columns, values, sparse rows < nq): the
+    columns that are dense in more than ``dense_fraction`` of the rows, on the rows dense in more than that
+    fraction of them, as one dense block; the other entries as a row-sorted list (q rows first). At the
+    template's frame (ρ = (1, 0)) half of the bilinear constraints' columns hold only round-off (≤ 1e-16
+    max|Pc|, dropped): the split does a third of the dense work."""
+    Pc = np.asarray(Pc, dtype=float)
+    nz = np.abs(Pc) > 1e-15 * (np.abs(Pc).max() if Pc.size else 0.0)
+    cols = np.flatnonzero(nz.sum(axis=0) > dense_fraction * Pc.shape[0])
+    rows = np.flatnonzero(nz[:, cols].sum(axis=1) > dense_fraction * cols.size)   # ascending: q rows first
+    rest = nz.copy()
+    rest[np.ix_(rows, cols)] = False
+    s_row, s_col = np.nonzero(rest)                           # row-major: q rows first
+    return (np.ascontiguousarray(Pc[np.ix_(rows, cols)].T), rows.astype(np.int64), cols.astype(np.int64),
+            int(np.sum(rows < nq)), s_row.astype(np.int64), s_col.astype(np.int64),
+            np.ascontiguousarray(Pc[s_row, s_col]), int(np.sum(s_row < nq)))
+
+
 @njit(cache=True)
-def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, Pc, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
+def _apply_columns(split, g, d, gd, q_only):
+    """d = Pc g (rows < nq only if ``q_only``) with the split of :func:`split_columns`; ``gd``: work."""
+    Dt, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split
+    nd = n_dq if q_only else d_rows.size
+    ns = n_sq if q_only else s_row.size
+    d[:] = 0.0
+    y = gd[:nd]
+    y[:] = 0.0
+    for j in range(d_cols.size):           # axpy on contiguous rows of Dᵀ: vectorised, no BLAS call overhead
+        gj = g[d_cols[j]]
+        if gj != 0.0:
+            row = Dt[j]
+            for i in range(nd):
+                y[i] += row[i] * gj
+    for i in range(nd):
+        d[d_rows[i]] = y[i]
+    for t in range(ns):
+        d[s_row[t]] += s_val[t] * g[s_col[t]]
+
+
+@njit(cache=True)
+def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
                    with_lam, acc, c_acc, g, d):
     """One mass-orthogonal projection: x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)], g the
     velocity (g_of 0) or acceleration (g_of 1) constraints; at the acceleration level μ corrects λ and acc
-    follows q̈. Returns the last |g|∞ and whether the sweeps stagnated (a stale ``Pc``)."""
+    follows q̈. ``split``: the cached Pc of :func:`split_columns`. Returns the last |g|∞ and whether the sweeps
+    stagnated (a stale Pc)."""
     nq, nc = x.size, g.size
     phi = np.arctan2(q[rot_s], q[rot_c]) - frame_p if rot_c >= 0 else 0.0
+    rows = nq + nc if g_of == 1 else nq
+    gd = np.empty(nq + nc)
     prev = np.inf
-    gmax = 0.0
+    gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
     for sweep in range(1 + sweeps):
-        gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
+        if sweep > 0:                       # |x|∞ moves by the (tiny) corrections only: keep the first
+            if g_of == 0:
+                _velocity_rows(q, x, F, F1, P, g)
+            else:
+                _acceleration_rows(q, v, x, F, F1, F2, P, g)
+            gmax = 0.0
+            for i in range(nc):
+                gmax = max(gmax, abs(g[i]))
         if gmax <= 1e-15 * xmax:            # round-off: projected
             return gmax, False
         if sweep > 0 and gmax > 0.5 * prev:
             return gmax, gmax > 1e-9 * xmax
+        if sweep > 0 and gmax * (gmax / prev) <= 1e-16 * xmax:
+            sweeps = sweep                  # the measured contraction puts the next g far below round-off
         prev = gmax
         if phi != 0.0:
             _rotate(g, cpx, cpy, -phi)
-        rows = nq + nc if g_of == 1 else nq
-        d[:rows] = -(Pc[:rows] @ g)
+        _apply_columns(split, g, d[:rows], gd, g_of == 0)
         if phi != 0.0:
             _rotate(d[:nq], qpx, qpy, phi)
             if g_of == 1:
                 _rotate(d[nq:], cpx, cpy, phi)
         for i in range(nq):
-            x[i] += d[i]
+            x[i] -= d[i]
         if g_of == 1:
             for i in range(nq):
-                acc[i] += c_acc * d[i]
+                acc[i] -= c_acc * d[i]
             if with_lam:
                 for i in range(nc):
-                    lam[i] += d[nq + i]
+                    lam[i] -= d[nq + i]
+        if sweep == sweeps:
+            break
     return gmax, False
 
 
@@ -403,7 +455,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     [project, sweeps, project λ]): after each converged step q̇ and (q̈, λ) are projected onto the velocity and
     acceleration constraints (SPEC §10; without frame reuse a stale Pc is rebuilt here).
     """
-    Pc, frame_p_arr, F1_table, F2_table, qpx, qpy, cpx, cpy, pflags = projection
+    Pc, frame_p_arr, F1_table, F2_table, qpx, qpy, cpx, cpy, pflags, split = projection
     project, sweeps, with_lam = pflags[0] != 0, pflags[1], pflags[2] != 0
     active, delta_pos, rho_pos, frame_pos, omega, dwell_until, modal_patterns, mass_gamma_frame = basis
     bound_pos, bound_w, bound_body = bound
@@ -473,17 +525,9 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
                                                     d_work, d2_work, 8 + sweeps)
         elif project and nc > 0:
             for level in range(2):
-                x = v if level == 0 else a
-                for attempt in range(2):
-                    gmax, stale = _project_level(x, lam, level, q, v, a, F, F1_table[i], F2_table[i], P, Pc,
-                                                 frame_p_arr[0], ints[0], ints[1], qpx, qpy, cpx, cpy, sweeps,
-                                                 with_lam, acc, c_acc, g_work, d_work)
-                    if not stale or ints[0] >= 0:
-                        break
-                    projection_matrix(q, F, P, A_work)      # no frame reuse: rebuild the stale inverse here
-                    inverse = np.linalg.inv(A_work)
-                    Pc[:, :] = inverse[:, nq:]
-                    refreshes += 1.0
+                _project_level(v if level == 0 else a, lam, level, q, v, a, F, F1_table[i], F2_table[i], P, split,
+                               frame_p_arr[0], ints[0], ints[1], qpx, qpy, cpx, cpy, sweeps, with_lam, acc, c_acc,
+                               g_work, d_work)
         rec_residual[i] = constraint_max(q, F, P, nc)
         if not rec_residual[i] <= selection[5]:
             norms[1] = rec_residual[i]
@@ -574,7 +618,7 @@ def warm_up():
     rec = (np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)),
            i64, np.zeros((n, 0)), np.zeros((n, 0)), i64, np.zeros((n, 0)))
     projection = (np.zeros((1, 0)), np.zeros(1), np.zeros((n, 1)), np.zeros((n, 1)), i64, i64, i64, i64,
-                  np.array([1, 2, 1], dtype=np.int64))
+                  np.array([1, 2, 1], dtype=np.int64), split_columns(np.zeros((1, 0)), 1))
     integrate(x[0], x[1], x[2], x[3], np.zeros(0), P, np.ones((n, 1)), np.arange(1, n + 1) * 1e-3, np.eye(1),
               np.zeros(1, dtype=np.int64), i64, i64, ints, floats, np.array([0.0, 0.0, 0.1, np.inf, 1.0, 1e-8]),
               basis, bound, rec, 0, 1, projection)

@@ -1044,18 +1044,22 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
 
 def _projection_data(solver, problem, t, q, tables):
     """The ``projection`` tuple of :func:`fncf_exu.solvers.kernels.integrate`."""
+    from fncf_exu.solvers import kernels
     ga = solver.alpha_settings
     flags = np.array([bool(ga.projectVelocityAcceleration) and problem.nc > 0, ga.projectionRefinementSweeps,
                       bool(ga.projectMultipliers)], dtype=np.int64)
     if flags[0] and problem._rot[0] < 0:       # no frame reuse: the full inverse, refined in the kernel
         Pc, frame = solver.projection_inverse(problem, t, q), np.zeros(1)
+        split = kernels.split_columns(np.zeros((1, 0)), 1)
     elif flags[0]:
-        Pc, frame = solver.projection_columns(problem, t, q)
+        Pc, frame, split = solver.projection_columns(problem, t, q)
     else:
         Pc, frame = np.zeros((problem.nq + problem.nc, problem.nc)), np.zeros(1)
+        split = kernels.split_columns(np.zeros((1, 0)), 1)
     px, py, nq = problem._px, problem._py, problem.nq
     qsel, csel = px < nq, px >= nq
-    return (Pc, frame, tables.rates, tables.accelerations, px[qsel], py[qsel], px[csel] - nq, py[csel] - nq, flags)
+    return (Pc, frame, tables.rates, tables.accelerations, px[qsel], py[qsel], px[csel] - nq, py[csel] - nq, flags,
+            split)
 
 
 def _record_data(result, problem):
