@@ -15,24 +15,11 @@ from fncf_exu.rotor.drive import RotorDrive
 from fncf_exu.rotor.loads import NodalLoad
 from fncf_exu.rotor.mesher import PROBE_NODE
 from fncf_exu.solvers.basis import VariableBasis
+from fncf_exu.items.ramp_drive import ConstantSpin  # noqa: E402
 
 AT_REST = RotorDrive(t_start=10.0, t_full=11.0)     # never turns within these runs
 
 
-class ConstantSpin:
-    """θ = ω t from t = 0 on: a steady spin for the static start."""
-
-    def __init__(self, omega):
-        self.omega = omega
-
-    def angle(self, t):
-        return self.omega * t
-
-    def angular_velocity(self, t):
-        return self.omega
-
-    def angular_acceleration(self, t):
-        return 0.0
 
 
 def free_decay(model, delta0, dt, t_end, engine="numba", **damping):

@@ -14,6 +14,7 @@ import pytest
 from fncf_exu.app.rotor_disc_run import run_rotor_disc
 from fncf_exu.bridges import exudyn_rotor_disc as rd
 from fncf_exu.errors import SettingsError
+from fncf_exu.items.ramp_drive import ConstantSpin  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = (1e-4, 5e-5, 2.5e-5)
@@ -160,18 +161,6 @@ def test_table_tool(tmp_path):
 
 
 # ---- 3D sanity: a 2D mesh extruded to 3D against the planar body ---------------------------------------------
-class ConstantSpin:
-    def __init__(self, omega):
-        self.omega = omega
-
-    def angle(self, t):
-        return self.omega * t
-
-    def angular_velocity(self, t):
-        return self.omega
-
-    def angular_acceleration(self, t):
-        return 0.0
 
 
 SPIN_EXTRUDE = 2 * np.pi * 50.0

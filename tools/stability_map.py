@@ -16,10 +16,10 @@ import argparse
 import csv
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from fncf_exu.items.ramp_drive import ConstantSpin  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -27,19 +27,6 @@ sys.path.insert(0, str(ROOT))
 RPM = 2 * np.pi / 60
 
 
-@dataclass(frozen=True)
-class ConstantSpin:
-    """θ(t) = ω t: a steady prescribed spin from t = 0."""
-    omega: float
-
-    def angle(self, t):
-        return self.omega * t
-
-    def angular_velocity(self, t):
-        return self.omega
-
-    def angular_acceleration(self, t):
-        return 0.0
 
 
 def _rho_derivatives(spec, theta):

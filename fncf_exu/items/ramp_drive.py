@@ -67,3 +67,22 @@ class RampDrive:
             tau = self._tau(t)
             return self.omega_max * ramp * tau ** 4 * (2.5 - 3.0 * tau + tau * tau)
         return 0.5 * self.omega_max * ramp + self.omega_max * (t - self.t_full)
+
+
+@dataclass(frozen=True)
+class ConstantSpin:
+    """θ(t) = ω t: a steady prescribed spin from t = 0.
+
+    >>> ConstantSpin(2.0).angle(0.5), ConstantSpin(2.0).angular_acceleration(0.5)
+    (1.0, 0.0)
+    """
+    omega: float
+
+    def angle(self, t):
+        return self.omega * t
+
+    def angular_velocity(self, t):
+        return self.omega
+
+    def angular_acceleration(self, t):
+        return 0.0
