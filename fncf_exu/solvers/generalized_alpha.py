@@ -280,10 +280,14 @@ class GeneralizedAlpha:
         A_full, frame = templates[tkey]
         S = problem.unknown_index
         self.stats.projection_factorizations += 1
-        inverse = la.inv(A_full[np.ix_(S, S)], check_finite=False)
+        A = A_full[np.ix_(S, S)]
+        inverse = la.inv(A, check_finite=False)
         from fncf_exu.solvers import kernels
         Pc = np.ascontiguousarray(inverse[:, nq:])
-        cached = (Pc, np.array([frame]), kernels.split_columns(Pc, nq))
+        rot_c, rot_s = problem._rot[0], problem._rot[1]
+        woodbury = (kernels.woodbury_columns(inverse, A, nq, rot_c, rot_s) if rot_c >= 0
+                    else None)
+        cached = (Pc, np.array([frame]), kernels.split_columns(Pc, nq, woodbury=woodbury))
         self.cache.put(key, cached)
         return cached
 

@@ -179,7 +179,7 @@ def projection_matrix(q, F, P, A):
         A[j, r] += cf
 
 
-def split_columns(Pc, nq, dense_fraction=0.25):
+def split_columns(Pc, nq, dense_fraction=0.25, woodbury=None):
     """``Pc`` as (Dᵀ, D rows, D columns, D rows < nq, sparse rows, columns, values, sparse rows < nq): the
     columns that are dense in more than ``dense_fraction`` of the rows, on the rows dense in more than that
     fraction of them, as one dense block; the other entries as a row-sorted list (q rows first). At the
@@ -192,9 +192,19 @@ def split_columns(Pc, nq, dense_fraction=0.25):
     rest = nz.copy()
     rest[np.ix_(rows, cols)] = False
     s_row, s_col = np.nonzero(rest)                           # row-major: q rows first
+    if woodbury is None:                # no ρ-column correction: the kernel sweeps
+        woodbury = (np.zeros((0, Pc.shape[0])), np.zeros((0, Pc.shape[1])), np.zeros(0))
     return (np.ascontiguousarray(Pc[np.ix_(rows, cols)].T), rows.astype(np.int64), cols.astype(np.int64),
             int(np.sum(rows < nq)), s_row.astype(np.int64), s_col.astype(np.int64),
-            np.ascontiguousarray(Pc[s_row, s_col]), int(np.sum(s_row < nq)))
+            np.ascontiguousarray(Pc[s_row, s_col]), int(np.sum(s_row < nq))) + tuple(woodbury)
+
+
+def woodbury_columns(inverse, A, nq, rot_c, rot_s):
+    """(A⁻¹[:, ρ]ᵀ, C_q[:, ρ]ᵀ of the template, memo) for the rank-4 correction of :func:`_project_level`:
+    rotated back to the template's frame, C_q differs from the template's only in its two ρ columns."""
+    nc = A.shape[0] - nq
+    return (np.ascontiguousarray(inverse[:, [rot_c, rot_s]].T), np.ascontiguousarray(A[nq:, [rot_c, rot_s]].T),
+            np.full(4 * nc + 16, np.nan))
 
 
 @njit(cache=True)
@@ -277,7 +287,7 @@ def projection_inverse(q, F, P, pconst, Ainv, A_work):
 @njit(cache=True)
 def _apply_columns(split, g, d, gd, q_only):
     """d = Pc g (rows < nq only if ``q_only``) with the split of :func:`split_columns`; ``gd``: work."""
-    Dt, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split
+    Dt, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split[:8]
     nd = n_dq if q_only else d_rows.size
     ns = n_sq if q_only else s_row.size
     d[:] = 0.0
@@ -296,18 +306,141 @@ def _apply_columns(split, g, d, gd, q_only):
 
 
 @njit(cache=True)
+def _lam_block(split, g, out, gd, nq):
+    """out = Pc[nq:] g (the multiplier rows) with the split of :func:`split_columns`; ``gd``: work."""
+    Dt, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split[:8]
+    nd = d_rows.size - n_dq
+    y = gd[:nd]
+    y[:] = 0.0
+    for j in range(d_cols.size):
+        gj = g[d_cols[j]]
+        if gj != 0.0:
+            row = Dt[j, n_dq:]
+            for i in range(nd):
+                y[i] += row[i] * gj
+    out[:] = 0.0
+    for i in range(nd):
+        out[d_rows[n_dq + i] - nq] = y[i]
+    for t in range(n_sq, s_row.size):
+        out[s_row[t] - nq] += s_val[t] * g[s_col[t]]
+
+
+@njit(cache=True)
+def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
+    """The rank-4 correction of the template's inverse, in the template's frame: with ΔA = U Vᵀ,
+    U = [e_ρ, w], V = [w, e_ρ], w = [0; ΔC_ρ] (ΔC_ρ: the ρ columns of R_cᵀ C_q(q) R_q − C_q(template)),
+    A⁻¹ b = A_t⁻¹ b − A_t⁻¹ U y, y = (I + Vᵀ A_t⁻¹ U)⁻¹ Vᵀ A_t⁻¹ b, b = [0; −g]: g becomes g + ΔC_ρ y_w
+    in place and A_t⁻¹[:, ρ] y_ρ (returned y[:2]) adds to the applied columns. The 4×4 system depends on
+    q only: memoised on ΔC_ρ (the acceleration level reuses the velocity level's)."""
+    col, ct, memo = split[8], split[9], split[10]
+    nq = q.size
+    nc = g.size
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    C = np.zeros((2, nc))         # C_q(q)[:, ρ]ᵀ, then in the template's frame: R_cᵀ C_q R_q (ρ is one pair)
+    for t in range(cq_row.size):
+        r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
+        if j == rot_c:
+            C[0, r] += cf * q[k]
+        elif j == rot_s:
+            C[1, r] += cf * q[k]
+        if k == rot_c:
+            C[0, r] += cf * q[j]
+        elif k == rot_s:
+            C[1, r] += cf * q[j]
+    for t in range(cl_row.size):
+        if cl_j[t] == rot_c:
+            C[0, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
+        elif cl_j[t] == rot_s:
+            C[1, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
+    c, s = np.cos(phi), np.sin(phi)
+    dC = np.empty((2, nc))
+    for i in range(nc):
+        dC[0, i] = c * C[0, i] + s * C[1, i]
+        dC[1, i] = c * C[1, i] - s * C[0, i]
+    if phi != 0.0:
+        _rotate(dC[0], cpx, cpy, -phi)
+        _rotate(dC[1], cpx, cpy, -phi)
+    for i in range(nc):
+        dC[0, i] -= ct[0, i]
+        dC[1, i] -= ct[1, i]
+    dm = memo[:2 * nc]
+    same = True
+    for i in range(nc):
+        if dC[0, i] != dm[i] or dC[1, i] != dm[nc + i]:
+            same = False
+            break
+    h = memo[2 * nc:4 * nc].reshape((2, nc))     # Pc[nq:] ΔC_ρ
+    K = memo[4 * nc:].reshape((4, 4))
+    if not same:
+        for i in range(nc):
+            dm[i] = dC[0, i]
+            dm[nc + i] = dC[1, i]
+        _lam_block(split, dC[0], h[0], gd, nq)
+        _lam_block(split, dC[1], h[1], gd, nq)
+        for a in range(2):
+            for b in range(2):
+                ww, we, ew = 0.0, 0.0, 0.0
+                for i in range(nc):
+                    ww += dC[a, i] * h[b, i]
+                    we += dC[a, i] * col[b, nq + i]
+                    ew += col[a, nq + i] * dC[b, i]
+                rho_a = rot_c if a == 0 else rot_s
+                K[a, b] = we + (1.0 if a == b else 0.0)        # w_aᵀ A⁻¹ e_b
+                K[a, 2 + b] = ww                                # w_aᵀ A⁻¹ w_b
+                K[2 + a, b] = col[b, rho_a]                     # e_aᵀ A⁻¹ e_b
+                K[2 + a, 2 + b] = ew + (1.0 if a == b else 0.0)  # e_aᵀ A⁻¹ w_b
+    s = np.empty(4)
+    for a in range(2):
+        hw, cw = 0.0, 0.0
+        for i in range(nc):
+            hw += h[a, i] * g[i]
+            cw += col[a, nq + i] * g[i]
+        s[a] = -hw
+        s[2 + a] = -cw
+    y = np.linalg.solve(K, s)
+    for i in range(nc):
+        g[i] += y[2] * dC[0, i] + y[3] * dC[1, i]
+    return y
+
+
+@njit(cache=True)
 def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
                    with_lam, acc, c_acc, g, d):
     """One mass-orthogonal projection: x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)], g the
     velocity (g_of 0) or acceleration (g_of 1) constraints; at the acceleration level μ corrects λ and acc
     follows q̈. ``split``: the cached Pc of :func:`split_columns`. Returns the last |g|∞ and whether the sweeps
-    stagnated (a stale Pc)."""
+    stagnated (a stale Pc). With the ρ columns of ``split`` (:func:`woodbury_columns`) one exact solve:
+    the template's inverse plus the rank-4 (Woodbury) correction of the ρ columns of C_q, no sweeps."""
     nq, nc = x.size, g.size
     phi = np.arctan2(q[rot_s], q[rot_c]) - frame_p if rot_c >= 0 else 0.0
     rows = nq + nc if g_of == 1 else nq
     gd = np.empty(nq + nc)
     prev = np.inf
     gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
+    col = split[8]
+    if col.shape[0] == 2 and rot_c >= 0:
+        if gmax <= 1e-15 * xmax:
+            return gmax, False
+        if phi != 0.0:
+            _rotate(g, cpx, cpy, -phi)
+        y = _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd)
+        _apply_columns(split, g, d[:rows], gd, g_of == 0)
+        for i in range(rows):
+            d[i] += y[0] * col[0, i] + y[1] * col[1, i]
+        if phi != 0.0:
+            _rotate(d[:nq], qpx, qpy, phi)
+            if g_of == 1:
+                _rotate(d[nq:], cpx, cpy, phi)
+        for i in range(nq):
+            x[i] -= d[i]
+        if g_of == 1:
+            for i in range(nq):
+                acc[i] -= c_acc * d[i]
+            if with_lam:
+                for i in range(nc):
+                    lam[i] -= d[nq + i]
+        return gmax, False
     for sweep in range(1 + sweeps):
         if sweep > 0:                       # |x|∞ moves by the (tiny) corrections only: keep the first
             if g_of == 0:
