@@ -199,12 +199,12 @@ def split_columns(Pc, nq, dense_fraction=0.25, woodbury=None):
             np.ascontiguousarray(Pc[s_row, s_col]), int(np.sum(s_row < nq))) + tuple(woodbury)
 
 
-def woodbury_columns(inverse, A, nq, rot_c, rot_s):
+def woodbury_columns(inverse, A, nq, rot_c, rot_s, n_functions):
     """(A⁻¹[:, ρ]ᵀ, C_q[:, ρ]ᵀ of the template, memo) for the rank-4 correction of :func:`_project_level`:
     rotated back to the template's frame, C_q differs from the template's only in its two ρ columns."""
     nc = A.shape[0] - nq
     return (np.ascontiguousarray(inverse[:, [rot_c, rot_s]].T), np.ascontiguousarray(A[nq:, [rot_c, rot_s]].T),
-            np.full(4 * nc + 16, np.nan))
+            np.full(nq + n_functions + 4 * nc + 16, np.nan))
 
 
 @njit(cache=True)
@@ -307,22 +307,54 @@ def _apply_columns(split, g, d, gd, q_only):
 
 @njit(cache=True)
 def _lam_block(split, g, out, gd, nq):
-    """out = Pc[nq:] g (the multiplier rows) with the split of :func:`split_columns`; ``gd``: work."""
+    """out[k] = Pc[nq:] g[k], k = 0, 1 (the multiplier rows) with the split of :func:`split_columns`, in one
+    pass; ``gd``: work."""
     Dt, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split[:8]
     nd = d_rows.size - n_dq
-    y = gd[:nd]
-    y[:] = 0.0
+    y0 = gd[:nd]
+    y1 = gd[nd:2 * nd]
+    y0[:] = 0.0
+    y1[:] = 0.0
     for j in range(d_cols.size):
-        gj = g[d_cols[j]]
-        if gj != 0.0:
-            row = Dt[j, n_dq:]
-            for i in range(nd):
-                y[i] += row[i] * gj
-    out[:] = 0.0
+        g0, g1 = g[0, d_cols[j]], g[1, d_cols[j]]
+        row = Dt[j, n_dq:]
+        for i in range(nd):
+            y0[i] += row[i] * g0
+            y1[i] += row[i] * g1
+    out[:, :] = 0.0
     for i in range(nd):
-        out[d_rows[n_dq + i] - nq] = y[i]
+        out[0, d_rows[n_dq + i] - nq] = y0[i]
+        out[1, d_rows[n_dq + i] - nq] = y1[i]
     for t in range(n_sq, s_row.size):
-        out[s_row[t] - nq] += s_val[t] * g[s_col[t]]
+        out[0, s_row[t] - nq] += s_val[t] * g[0, s_col[t]]
+        out[1, s_row[t] - nq] += s_val[t] * g[1, s_col[t]]
+
+
+@njit(cache=True)
+def _invert_small(K):
+    """K⁻¹ in place (Gauss-Jordan, partial pivoting): a 4×4 without a LAPACK call."""
+    n = K.shape[0]
+    W = np.zeros((n, 2 * n))
+    W[:, :n] = K
+    for i in range(n):
+        W[i, n + i] = 1.0
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(W[r, c]) > abs(W[p, c]):
+                p = r
+        if p != c:
+            for k in range(2 * n):
+                W[c, k], W[p, k] = W[p, k], W[c, k]
+        piv = W[c, c]
+        for k in range(2 * n):
+            W[c, k] /= piv
+        for r in range(n):
+            if r != c and W[r, c] != 0.0:
+                f = W[r, c]
+                for k in range(2 * n):
+                    W[r, k] -= f * W[c, k]
+    K[:, :] = W[:, n:]
 
 
 @njit(cache=True)
@@ -331,53 +363,58 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
     U = [e_ρ, w], V = [w, e_ρ], w = [0; ΔC_ρ] (ΔC_ρ: the ρ columns of R_cᵀ C_q(q) R_q − C_q(template)),
     A⁻¹ b = A_t⁻¹ b − A_t⁻¹ U y, y = (I + Vᵀ A_t⁻¹ U)⁻¹ Vᵀ A_t⁻¹ b, b = [0; −g]: g becomes g + ΔC_ρ y_w
     in place and A_t⁻¹[:, ρ] y_ρ (returned y[:2]) adds to the applied columns. The 4×4 system depends on
-    q only: memoised on ΔC_ρ (the acceleration level reuses the velocity level's)."""
+    (q, F) only: memoised on them (the acceleration level reuses the velocity level's)."""
     col, ct, memo = split[8], split[9], split[10]
     nq = q.size
     nc = g.size
     cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
     cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
-    C = np.zeros((2, nc))         # C_q(q)[:, ρ]ᵀ, then in the template's frame: R_cᵀ C_q R_q (ρ is one pair)
-    for t in range(cq_row.size):
-        r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
-        if j == rot_c:
-            C[0, r] += cf * q[k]
-        elif j == rot_s:
-            C[1, r] += cf * q[k]
-        if k == rot_c:
-            C[0, r] += cf * q[j]
-        elif k == rot_s:
-            C[1, r] += cf * q[j]
-    for t in range(cl_row.size):
-        if cl_j[t] == rot_c:
-            C[0, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
-        elif cl_j[t] == rot_s:
-            C[1, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
-    c, s = np.cos(phi), np.sin(phi)
-    dC = np.empty((2, nc))
-    for i in range(nc):
-        dC[0, i] = c * C[0, i] + s * C[1, i]
-        dC[1, i] = c * C[1, i] - s * C[0, i]
-    if phi != 0.0:
-        _rotate(dC[0], cpx, cpy, -phi)
-        _rotate(dC[1], cpx, cpy, -phi)
-    for i in range(nc):
-        dC[0, i] -= ct[0, i]
-        dC[1, i] -= ct[1, i]
-    dm = memo[:2 * nc]
-    same = True
-    for i in range(nc):
-        if dC[0, i] != dm[i] or dC[1, i] != dm[nc + i]:
-            same = False
-            break
-    h = memo[2 * nc:4 * nc].reshape((2, nc))     # Pc[nq:] ΔC_ρ
-    K = memo[4 * nc:].reshape((4, 4))
+    nk = memo.size - 4 * nc - 16              # memo = [q, F | ΔC_ρ | Pc[nq:] ΔC_ρ | (I + Vᵀ A_t⁻¹ U)⁻¹]
+    same = nk == nq + F.size
+    if same:
+        for i in range(nq):
+            if memo[i] != q[i]:
+                same = False
+                break
+    if same:
+        for i in range(F.size):
+            if memo[nq + i] != F[i]:
+                same = False
+                break
+    dC = memo[nk:nk + 2 * nc].reshape((2, nc))
+    h = memo[nk + 2 * nc:nk + 4 * nc].reshape((2, nc))
+    K = memo[nk + 4 * nc:].reshape((4, 4))
     if not same:
+        if nk == nq + F.size:
+            memo[:nq] = q
+            memo[nq:nk] = F
+        C = np.zeros((2, nc))         # C_q(q)[:, ρ]ᵀ, then in the template's frame: R_cᵀ C_q R_q (ρ is one pair)
+        for t in range(cq_row.size):
+            r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
+            if j == rot_c:
+                C[0, r] += cf * q[k]
+            elif j == rot_s:
+                C[1, r] += cf * q[k]
+            if k == rot_c:
+                C[0, r] += cf * q[j]
+            elif k == rot_s:
+                C[1, r] += cf * q[j]
+        for t in range(cl_row.size):
+            if cl_j[t] == rot_c:
+                C[0, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
+            elif cl_j[t] == rot_s:
+                C[1, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
+        c, s = np.cos(phi), np.sin(phi)
         for i in range(nc):
-            dm[i] = dC[0, i]
-            dm[nc + i] = dC[1, i]
-        _lam_block(split, dC[0], h[0], gd, nq)
-        _lam_block(split, dC[1], h[1], gd, nq)
+            dC[0, i] = c * C[0, i] + s * C[1, i]
+            dC[1, i] = c * C[1, i] - s * C[0, i]
+        if phi != 0.0:
+            _rotate(dC[0], cpx, cpy, -phi)
+            _rotate(dC[1], cpx, cpy, -phi)
+        for i in range(nc):
+            dC[0, i] -= ct[0, i]
+            dC[1, i] -= ct[1, i]
+        _lam_block(split, dC, h, gd, nq)
         for a in range(2):
             for b in range(2):
                 ww, we, ew = 0.0, 0.0, 0.0
@@ -390,6 +427,7 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
                 K[a, 2 + b] = ww                                # w_aᵀ A⁻¹ w_b
                 K[2 + a, b] = col[b, rho_a]                     # e_aᵀ A⁻¹ e_b
                 K[2 + a, 2 + b] = ew + (1.0 if a == b else 0.0)  # e_aᵀ A⁻¹ w_b
+        _invert_small(K)                # kept inverted: applied twice per step
     s = np.empty(4)
     for a in range(2):
         hw, cw = 0.0, 0.0
@@ -398,7 +436,10 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
             cw += col[a, nq + i] * g[i]
         s[a] = -hw
         s[2 + a] = -cw
-    y = np.linalg.solve(K, s)
+    y = np.zeros(4)
+    for a in range(4):
+        for b in range(4):
+            y[a] += K[a, b] * s[b]
     for i in range(nc):
         g[i] += y[2] * dC[0, i] + y[3] * dC[1, i]
     return y
