@@ -261,7 +261,8 @@ class GeneralizedAlpha:
 
     def projection_columns(self, problem, t1, q):
         """(Pc, frame angle, split): the constraint columns [:, nq:] of [[M, C_qᵀ], [C_q, 0]]⁻¹, C-contiguous, and
-        their dense/sparse split (:func:`fncf_exu.solvers.kernels.split_columns`) for the compiled projection.
+        their dense/sparse split (:func:`fncf_exu.solvers.kernels.split_columns`) for the compiled projection, with
+        the inverse's ρ columns for its exact rank-4 correction (:func:`fncf_exu.solvers.kernels.woodbury_columns`).
         Like the iteration matrix: one per active set, the principal submatrix of a full-set template, rotated
         by the kernel where the frame reuse holds."""
         key = (problem.key, "projection-columns")
