@@ -261,7 +261,8 @@ class GeneralizedAlpha:
 
     def projection_columns(self, problem, t1, q):
         """(Pc, frame angle, split): the constraint columns [:, nq:] of [[M, C_qᵀ], [C_q, 0]]⁻¹, C-contiguous, and
-        their dense/sparse split (:func:`fncf_exu.solvers.kernels.split_columns`) for the compiled projection.
+        their dense/sparse split (:func:`fncf_exu.solvers.kernels.split_columns`) for the compiled projection, with
+        the inverse's ρ columns for its exact rank-4 correction (:func:`fncf_exu.solvers.kernels.woodbury_columns`).
         Like the iteration matrix: one per active set, the principal submatrix of a full-set template, rotated
         by the kernel where the frame reuse holds."""
         key = (problem.key, "projection-columns")
@@ -280,10 +281,14 @@ class GeneralizedAlpha:
         A_full, frame = templates[tkey]
         S = problem.unknown_index
         self.stats.projection_factorizations += 1
-        inverse = la.inv(A_full[np.ix_(S, S)], check_finite=False)
+        A = A_full[np.ix_(S, S)]
+        inverse = la.inv(A, check_finite=False)
         from fncf_exu.solvers import kernels
         Pc = np.ascontiguousarray(inverse[:, nq:])
-        cached = (Pc, np.array([frame]), kernels.split_columns(Pc, nq))
+        rot_c, rot_s = problem._rot[0], problem._rot[1]
+        woodbury = (kernels.woodbury_columns(inverse, A, nq, rot_c, rot_s, np.size(problem.F(t1))) if rot_c >= 0
+                    else None)
+        cached = (Pc, np.array([frame]), kernels.split_columns(Pc, nq, woodbury=woodbury))
         self.cache.put(key, cached)
         return cached
 
