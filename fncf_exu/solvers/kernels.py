@@ -446,6 +446,24 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
 
 
 @njit(cache=True)
+def _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, qpx, qpy, cpx, cpy):
+    """Rotate the solve d back into the current frame and subtract it: x, and at the acceleration level acc
+    (acc follows q̈) and λ."""
+    if phi != 0.0:
+        _rotate(d[:nq], qpx, qpy, phi)
+        if g_of == 1:
+            _rotate(d[nq:], cpx, cpy, phi)
+    for i in range(nq):
+        x[i] -= d[i]
+    if g_of == 1:
+        for i in range(nq):
+            acc[i] -= c_acc * d[i]
+        if with_lam:
+            for i in range(nc):
+                lam[i] -= d[nq + i]
+
+
+@njit(cache=True)
 def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
                    with_lam, acc, c_acc, g, d):
     """One mass-orthogonal projection: x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)], g the
@@ -469,28 +487,11 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
         _apply_columns(split, g, d[:rows], gd, g_of == 0)
         for i in range(rows):
             d[i] += y[0] * col[0, i] + y[1] * col[1, i]
-        if phi != 0.0:
-            _rotate(d[:nq], qpx, qpy, phi)
-            if g_of == 1:
-                _rotate(d[nq:], cpx, cpy, phi)
-        for i in range(nq):
-            x[i] -= d[i]
-        if g_of == 1:
-            for i in range(nq):
-                acc[i] -= c_acc * d[i]
-            if with_lam:
-                for i in range(nc):
-                    lam[i] -= d[nq + i]
+        _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, qpx, qpy, cpx, cpy)
         return gmax, False
     for sweep in range(1 + sweeps):
         if sweep > 0:                       # |x|∞ moves by the (tiny) corrections only: keep the first
-            if g_of == 0:
-                _velocity_rows(q, x, F, F1, P, g)
-            else:
-                _acceleration_rows(q, v, x, F, F1, F2, P, g)
-            gmax = 0.0
-            for i in range(nc):
-                gmax = max(gmax, abs(g[i]))
+            gmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)[0]
         if gmax <= 1e-15 * xmax:            # round-off: projected
             return gmax, False
         if sweep > 0 and gmax > 0.5 * prev:
@@ -501,18 +502,7 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
         if phi != 0.0:
             _rotate(g, cpx, cpy, -phi)
         _apply_columns(split, g, d[:rows], gd, g_of == 0)
-        if phi != 0.0:
-            _rotate(d[:nq], qpx, qpy, phi)
-            if g_of == 1:
-                _rotate(d[nq:], cpx, cpy, phi)
-        for i in range(nq):
-            x[i] -= d[i]
-        if g_of == 1:
-            for i in range(nq):
-                acc[i] -= c_acc * d[i]
-            if with_lam:
-                for i in range(nc):
-                    lam[i] -= d[nq + i]
+        _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, qpx, qpy, cpx, cpy)
         if sweep == sweeps:
             break
     return gmax, False
