@@ -50,6 +50,11 @@ def _plate_model(n_modes=6, nx=31, ny=4, material=Material()):
     order = np.argsort(lam_k)[3:]
     V, lam_k = V[:, order], lam_k[order]
     V = V - R @ (R.T @ (M @ V))                              # exact M-orthogonality to rigid modes
+    # ARPACK's shift-invert vectors are accurate to its tolerance only (random start): a Ritz step on their
+    # span makes ΦᵀKΦ diagonal to round-off, as ModalModel requires
+    import scipy.linalg as sla
+    lam_k, Y = sla.eigh(V.T @ (K @ V), V.T @ (M @ V))
+    V = V @ Y
     V = V / np.sqrt(np.einsum("ij,ij->j", V, M @ V))
     return ModalModel(X, mesh.t.T.copy(), material, M, K, V, np.sqrt(lam_k), R)
 
