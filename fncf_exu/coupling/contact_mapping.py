@@ -36,6 +36,20 @@ class ContactMapper:
         self._midpoints = cKDTree(self.a + 0.5 * self.e)
         self._candidates = min(4, edges.shape[0])
 
+    def project(self, points):
+        """(edge (k,), s (k,), projected points (k, 2)): the nearest boundary edge of each point, as in ``map``."""
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        _, near = self._midpoints.query(points, k=self._candidates)
+        near = near.reshape(points.shape[0], -1)
+        rel = points[:, None, :] - self.a[near]
+        e_near = self.e[near]
+        s = np.clip(np.einsum("pkc,pkc->pk", rel, e_near) / self.e2[near], 0.0, 1.0)
+        gap = rel - s[..., None] * e_near
+        best = np.argmin(np.einsum("pkc,pkc->pk", gap, gap), axis=1)
+        rows = np.arange(points.shape[0])
+        edge, s = near[rows, best], s[rows, best]
+        return edge, s, self.a[edge] + s[:, None] * self.e[edge]
+
     def map(self, points, forces):
         """(nodes (2k,), nodal forces (2k, 2)) for body-frame contact ``points`` and ``forces`` (k, 2)."""
         points = np.asarray(points, dtype=float).reshape(-1, 2)
