@@ -19,7 +19,7 @@ def _parser():
     run = sub.add_parser("run", help="simulate a scenario and write result.npz, summary.json, deflection.png",
                          formatter_class=fmt, allow_abbrev=False)
     run.add_argument("scenario", choices=["rotor-cyclic", "rotor-drum", "rotor-spin", "pendulum-flexible",
-                                          "slider-crank-flexible", "rotor-disc-3d"])
+                                          "slider-crank-flexible", "rotor-disc-3d", "sphere-impact"])
     run.add_argument("--solver", default="fncf", choices=["fncf", "exudyn-fncf", "exudyn-ffrf"],
                      help="this package's solver, the FNCF body inside Exudyn, or Exudyn's FFRF body")
     run.add_argument("--form", default="auto", choices=["auto", "3d", "planar", "compact"],
@@ -57,6 +57,8 @@ def _parser():
                      help="continue the run in --out DIR from its last checkpoint, with its saved options")
     run.add_argument("--rpm", type=float, default=1000.0,
                      help="rotor-spin: final spin [rev/min], reached from rest by a C² ramp over 0.1 s; no load")
+    run.add_argument("--coupling", default=None, choices=["rigid", "one-way", "two-way"],
+                     help="rotor-drum / sphere-impact: DEM coupling (rotor-drum default one-way, sphere-impact two-way)")
     run.add_argument("--dt", type=float, default=1e-4, help="time step [s]")
     run.add_argument("--t-end", type=float, default=1.0, help="end time [s]")
     run.add_argument("--spectral-radius", type=float, default=0.9,
@@ -143,7 +145,7 @@ def _run(args, given):
                          scene_rate=args.scene_rate, checkpoint_every=args.checkpoint_every,
                          progress=not args.quiet, material=args.material, damping_ratio=args.damping_ratio,
                          rayleigh=None if args.rayleigh is None else tuple(args.rayleigh),
-                         initial_state=args.initial_state, drive=args.drive, rpm=args.rpm)
+                         initial_state=args.initial_state, drive=args.drive, rpm=args.rpm, coupling=args.coupling)
     fields = {_RENAMED.get(d, d) for d in given} - _NOT_OPTIONS
     if args.resume:
         ignored = sorted(fields - {"progress"})
@@ -158,12 +160,12 @@ def _run(args, given):
     keys = ("solver", "form", "basis", "modes", "steps", "wall_time_s", "mean_active_modes",
             "max_constraint_residual", "probe_deflection_max_m", "probe_error_vs_fixed", "reference_wall_time_s",
             "dem_wall_time_s", "coupling_wall_time_s", "mean_contacts", "steady_deflection_m", "test_result",
-            "omega_z_end")
+            "omega_z_end", "coupling")
     print(json.dumps({k: summary[k] for k in keys if k in summary}))
     if summary.get("scene_exaggeration_note"):
         print(f"note: {summary['scene_exaggeration_note']}")
     files = [f for f in ("result.npz", "summary.json", "deflection.png", "displacement.png", "figure2.png", "recording.rrd",
-                         "contact_force.npz", "scene.png")
+                         "contact_force.npz", "scene.png", "energy.png", "impact.png")
              if (Path(args.out) / f).exists()]
     print(f"wrote {', '.join(files)} in {args.out}")
     return 0

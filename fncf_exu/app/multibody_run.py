@@ -13,7 +13,8 @@ MULTIBODY_SCENARIOS = ("pendulum-flexible", "slider-crank-flexible")
 MAIN_SENSOR = {"pendulum-flexible": "tip_deflection", "slider-crank-flexible": "mid_span_deflection"}
 # what a scenario runs by default where the rotor's defaults do not fit (SPEC §11)
 SCENARIO_DEFAULTS = {"slider-crank-flexible": {"t_end": 0.5},
-                     "rotor-disc-3d": {"t_end": 0.01, "spectral_radius": 0.5}}     # Exudyn's test (SPEC §14)
+                     "rotor-disc-3d": {"t_end": 0.01, "spectral_radius": 0.5},     # Exudyn's test (SPEC §14)
+                     "sphere-impact": {"t_end": 0.2}}      # the first rebound, before the second impact
 
 
 def _case(name):

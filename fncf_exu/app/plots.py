@@ -167,3 +167,53 @@ def plot_scene(model, frames, delta, drum_radius, sphere_radius, path, exaggerat
     fig.savefig(path, dpi=130)
     plt.close(fig)
     return path
+
+
+def plot_energy(books, path, title=""):
+    """The energy books over time (mJ): supplied, stored and dissipated terms and the residual."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t = books["t"]
+    fig, (ax, ax_r) = plt.subplots(2, 1, figsize=(8.5, 6.2), sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    labels = {"drive_work_j": "drive work", "gravity_integration_j": "pymunk gravity-integration gain",
+              "sphere_kinetic_j": "Δ sphere kinetic", "sphere_potential_j": "Δ sphere potential",
+              "structure_kinetic_j": "Δ structure kinetic", "structure_strain_j": "Δ structure strain",
+              "dem_dissipation_j": "DEM contact dissipation", "damping_dissipation_j": "structural damping"}
+    for k, label in labels.items():
+        v = books[k] - (books[k][0] if "kinetic" in k or "potential" in k or "strain" in k else 0.0)
+        ax.plot(t, 1e3 * v, lw=1.0, label=label)
+    ax.set_ylabel("energy [mJ]")
+    ax.legend(fontsize=7, ncol=2, loc="upper left")
+    ax.grid(alpha=0.3)
+    ax_r.plot(t, 1e3 * books["residual_j"], color="k", lw=1.0)
+    ax_r.set_ylabel("residual [mJ]\n(< 0: created)")
+    ax_r.set_xlabel("t [s]")
+    ax_r.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_impact(series, runs, path):
+    """sphere-impact: sphere height and tip deflection, rigid vs one-way vs two-way."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4))
+    for c, s in series.items():
+        r = runs[c]
+        e = r["effective_restitution"]
+        a.plot(s["t"], 1e3 * s["sphere_position"][:, 1], lw=1.0,
+               label=f"{c}: e = {e:.3f}, residual {100 * r['energy_audit']['residual_rel']:+.2f} %")
+        b.plot(s["t"], 1e3 * s["tip_deflection"][:, 1], lw=1.0, label=c)
+    a.set_xlabel("t [s]"); a.set_ylabel("sphere centre height [mm]"); a.legend(fontsize=8); a.grid(alpha=0.3)
+    b.set_xlabel("t [s]"); b.set_ylabel("tip deflection y [mm]"); b.legend(fontsize=8); b.grid(alpha=0.3)
+    b.set_xlim(0.095, 0.125)
+    fig.suptitle("sphere-impact: one sphere dropped 50 mm onto the resting paddle tip", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -13,7 +13,9 @@ from fncf_exu.errors import LoadError, MaterialError, SettingsError, SolverDiver
 SOLVERS = ("fncf", "exudyn-fncf", "exudyn-ffrf")
 ROTOR_SCENARIOS = ("rotor-cyclic", "rotor-drum", "rotor-spin")
 SPIN_RAMP_S = 0.1     # rotor-spin: C² ramp from rest over this time, then constant
-SCENARIOS = ROTOR_SCENARIOS + ("pendulum-flexible", "slider-crank-flexible", "rotor-disc-3d")
+SCENARIOS = ROTOR_SCENARIOS + ("pendulum-flexible", "slider-crank-flexible", "rotor-disc-3d", "sphere-impact")
+COUPLINGS = ("rigid", "one-way", "two-way")
+DEFAULT_COUPLING = {"rotor-drum": "one-way", "sphere-impact": "two-way"}
 # Named materials (plane stress, SI: E [Pa], nu, rho [kg/m³], thickness [m]); polyamide is SPEC §1's rotor.
 MATERIALS = {"polyamide": (2.5e9, 0.39, 1140.0, 0.020), "steel": (210e9, 0.30, 7850.0, 0.020),
              "aluminium": (70e9, 0.33, 2700.0, 0.020)}
@@ -69,14 +71,16 @@ APPLIES = {
     "hysteresis": (_variable, "--basis variable"),
     "dwell_periods": (_variable, "--basis variable"),
     "reference": (_variable, "--basis variable"),
-    "dem_dt": (_drum, "rotor-drum"),
+    "dem_dt": (lambda o: o.scenario in ("rotor-drum", "sphere-impact"), "rotor-drum and sphere-impact"),
+    "coupling": (lambda o: o.scenario in ("rotor-drum", "sphere-impact"), "rotor-drum and sphere-impact"),
     "seed": (_drum, "rotor-drum"),
     "exaggeration": (_draws_scene, "runs that draw a scene (a recording, or rotor-drum's scene.png)"),
     "scene_rate": (_draws_scene, "runs that draw a scene (a recording, or rotor-drum's scene.png)"),
     "checkpoint_every": (lambda o: o.solver == "fncf" and _rotor(o), "--solver fncf on the rotor scenarios"),
-    "modes": (_rotor, "the rotor scenarios (the multibody ones fix their modes, SPEC §11)"),
+    "modes": (lambda o: _rotor(o) or o.scenario == "sphere-impact",
+              "the rotor scenarios and sphere-impact (the multibody ones fix their modes, SPEC §11)"),
     "basis": (_rotor, "the rotor scenarios"),
-    "material": (_rotor, "the rotor scenarios"),
+    "material": (lambda o: _rotor(o) or o.scenario == "sphere-impact", "the rotor scenarios and sphere-impact"),
     "initial_state": (_rotor, "the rotor scenarios"),
     "drive": (lambda o: o.scenario in ("rotor-cyclic", "rotor-drum"), "rotor-cyclic and rotor-drum"),
     "rpm": (lambda o: o.scenario == "rotor-spin", "rotor-spin"),
@@ -119,6 +123,7 @@ class RunOptions:
     initial_state: str = "static"   # static: equilibrium of the t = 0 loads (SolveStatic); rest: δ = 0
     drive: str = "linear"           # ω ramp profile: linear or smooth (C²)
     rpm: float = 1000.0             # rotor-spin: the final spin [rpm]
+    coupling: str = None            # rotor-drum / sphere-impact: rigid, one-way or two-way (None: DEFAULT_COUPLING)
 
     def damping(self):
         """(ζ, (α, β) or None) of the run."""
@@ -150,6 +155,14 @@ class RunOptions:
             raise SettingsError(f"exaggeration must be finite and > 0, got {self.exaggeration!r}")
         if not (np.isfinite(self.scene_rate) and self.scene_rate > 0):
             raise SettingsError(f"scene_rate must be finite and > 0, got {self.scene_rate!r}")
+        if self.coupling is not None and self.coupling not in COUPLINGS:
+            raise SettingsError(f"unknown coupling {self.coupling!r}; choose one of {', '.join(COUPLINGS)}")
+        if self.scenario == "rotor-drum" and self.coupling == "rigid":
+            raise SettingsError("rotor-drum runs with --coupling one-way or two-way (rigid: sphere-impact)")
+        if self.scenario == "rotor-drum" and self.coupling == "two-way" and (
+                self.solver != "fncf" or self.basis != "fixed" or self.checkpoint_every):
+            raise SettingsError("--coupling two-way steps its own modal body with the DEM: it takes --solver fncf, "
+                                "--basis fixed and no checkpoints (use --coupling one-way for those)")
         inert = inert_options(self)
         if inert:
             raise SettingsError(inert_message(inert))
@@ -301,6 +314,11 @@ def run(options, out_dir=None, resume=False):
         options.validate()
         if resume:
             raise SettingsError(f"--resume applies to the rotor scenarios, not {options.scenario}")
+        if options.scenario == "sphere-impact":
+            from fncf_exu.app.coupled_run import run_sphere_impact
+            if out_dir is not None:
+                check_output_dir(out_dir)
+            return run_sphere_impact(options, out_dir)
         if options.scenario == "rotor-disc-3d":
             from fncf_exu.app.rotor_disc_run import run_rotor_disc
             if out_dir is not None:
@@ -328,6 +346,12 @@ def _run_rotor(options, out_dir=None, resume=False):
     options.validate()
     if out_dir is not None:
         check_output_dir(out_dir)
+    if options.scenario == "rotor-drum" and options.coupling == "two-way" and not resume:
+        from fncf_exu.app.coupled_run import run_drum_two_way
+        from fncf_exu.system import print_progress
+        if out_dir is not None:
+            (Path(out_dir) / "options.json").write_text(json.dumps(asdict(options), indent=2))
+        return run_drum_two_way(options, out_dir, print_progress if options.progress else None)
     checkpoint = Path(out_dir) / "checkpoint.npz" if resume else None
     if resume and not checkpoint.exists():
         raise SettingsError(f"nothing to resume: {str(checkpoint)!r} does not exist")

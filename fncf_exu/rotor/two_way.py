@@ -84,9 +84,15 @@ class CoupledDrum:
         self.gravity = np.array([0.0, -float(settings.gravity)])
         self.space = space = _new_space(settings, iterations, 1)
         self.rotor_contact = rotor_contact
+        self.mapper = ContactMapper(mesh.nodes, mesh.boundary_edges())
         if wall:
             for shape in _add_wall(space, settings):
                 shape.filter = pymunk.ShapeFilter(categories=WALL_BIT, mask=ALL_BITS ^ PROXY_BIT)
+        self.rotor = None
+        if coupling in ("rigid", "one-way"):        # added in DrumDEM's order: the same pymunk run
+            self.rotor = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+            self.rotor.angle = structure.theta(0.0)
+            space.add(self.rotor, *self._shapes(self.rotor))
         self.spheres = _add_spheres(space, settings, np.asarray(positions, float), settings.sphere_radius)
         if velocities is not None:
             for b, v in zip(self.spheres, np.asarray(velocities, float)):
@@ -98,12 +104,7 @@ class CoupledDrum:
         self.mass, self.moment = settings.sphere_mass, settings.sphere_moment
         self.mapper = ContactMapper(mesh.nodes, mesh.boundary_edges())
         self.pieces = RotorPieces(geometry)
-        self.rotor = None
         self.proxies = []                       # [(body, shapes)]
-        if coupling in ("rigid", "one-way"):
-            self.rotor = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            self.rotor.angle = structure.theta(0.0)
-            space.add(self.rotor, *self._shapes(self.rotor))
         self._colour = np.full(self.n, -1)
         self._slot_state = []                   # per proxy: (sphere, colour, pieces) of its shape filters
         self.n_steps = 0
@@ -111,6 +112,7 @@ class CoupledDrum:
         self.gravity_gain = 0.0
         self.dem_dissipation = 0.0
         self.rotor_work = 0.0                   # work of the kinematic rotor on the spheres (rigid)
+        self.cross_term_energy = 0.0
         self.wall_time = {"dem": 0.0, "coupling": 0.0, "structure": 0.0}
         self.last = {}
         self._ids = None
@@ -359,6 +361,14 @@ class CoupledDrum:
         moment = float(np.sum(points[:, 0] * impulses[:, 1] - points[:, 1] * impulses[:, 0]))
         self.last_structure_impulse = R @ nodal.sum(axis=0)
         if self.coupling == "two-way":
+            # separate proxies do not see how one contact moves another: the energy of the cross terms of the
+            # low modes' jump is what they miss (diagnostic, SPEC §13's untested "several spheres on one paddle")
+            if len(points) > 1:
+                per = np.einsum("mkc,kc->km", s.modes3[:, nodes, :], nodal)
+                half = per.shape[0] // 2
+                a = (per[:half] + per[half:])[:, s.low]
+                total = a.sum(axis=0)
+                self.cross_term_energy += 0.5 * float(total @ total - np.sum(a * a)) + float((s.v[s.low]) @ 0.0)
             s.apply_impulse(modal, moment)
         else:
             s.apply_force(modal / self.dt, moment / self.dt)

@@ -1,0 +1,199 @@
+"""Runs of the coupled DEM scenes (SPEC §13): sphere-impact (rigid / one-way / two-way compared) and rotor-drum
+with two-way coupling. Outputs: result.npz, summary.json (with ``energy_audit``), energy.png, and for the drum
+scene.png (the deformed rotor the spheres met) and recording.rrd."""
+import json
+from pathlib import Path
+
+import numpy as np
+
+from fncf_exu.rotor.mesher import PROBE_NODE
+
+COUPLINGS = ("rigid", "one-way", "two-way")
+
+
+def _model(options):
+    from fncf_exu.app.run import parse_material
+    from fncf_exu.rotor.model import rotor_modal_model
+    return rotor_modal_model(options.modes, material=parse_material(options.material))
+
+
+def run_sphere_impact(options, out_dir=None):
+    """All three couplings (each < 1 s); ``options.coupling`` is the run whose books are ``energy_audit``."""
+    from fncf_exu.rotor.impact import impact_measures, sphere_impact
+    model = _model(options)
+    zeta = options.damping()[0]
+    main = options.coupling or "two-way"
+    runs, series = {}, {}
+    for coupling in COUPLINGS:
+        drum, s, tip = sphere_impact(model, coupling, dem_dt=options.dem_dt, t_end=options.t_end, damping_ratio=zeta)
+        impact_energy = drum.mass * drum.settings.gravity * 0.05
+        books = drum.books.summary(impact_energy, "impact energy m g h")
+        momentum = float(np.max(np.abs(s["structure_impulse"] + s["sphere_rotor_impulse"]))) if coupling != "rigid" \
+            else 0.0
+        runs[coupling] = {**impact_measures(s), "energy_audit": books,
+                          "momentum_mismatch_max_n_s": momentum,
+                          "sphere_impulse_peak_n_s": float(np.max(np.linalg.norm(s["sphere_rotor_impulse"], axis=1))),
+                          "wall_time_s": sum(drum.wall_time.values())}
+        series[coupling] = (drum, s)
+    drum, s = series[main]
+    summary = {"scenario": "sphere-impact", "coupling": main, "modes": options.modes, "dem_dt_s": options.dem_dt,
+               "t_end_s": options.t_end, "damping_ratio": zeta, "tip_node": tip,
+               "low_modes": int(np.sum(drum.structure.low)),
+               "material": options.material, "energy_audit": runs[main]["energy_audit"], "comparison": runs,
+               "proxy_scheme": "dynamic proxy body per contact, mobility of the modes with omega*dt <= 1 (SPEC §13)"}
+    arrays = {"t": s["t"], "sphere_position": s["sphere_position"], "sphere_velocity": s["sphere_velocity"],
+              "tip_deflection": s["tip_deflection"],
+              **{f"books_{k}": v for k, v in drum.books.arrays().items()}}
+    for c in COUPLINGS:
+        arrays[f"{c}_sphere_y"] = series[c][1]["sphere_position"][:, 1]
+        arrays[f"{c}_tip_deflection"] = series[c][1]["tip_deflection"]
+    if out_dir is not None:
+        out = Path(out_dir)
+        np.savez_compressed(out / "result.npz", **arrays)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        from fncf_exu.app.plots import plot_energy, plot_impact
+        plot_energy(drum.books.arrays(), out / "energy.png",
+                    title=f"sphere-impact · {main} · residual {100 * summary['energy_audit']['residual_rel']:.2f} % "
+                          f"of the impact energy")
+        plot_impact({c: series[c][1] for c in COUPLINGS}, runs, out / "impact.png")
+        if options.rerun:
+            summary["recording_time_s"] = write_books_recording(out / "recording.rrd", drum.books.arrays(),
+                                                                {"sphere/y": s["sphere_position"][:, 1],
+                                                                 "tip/deflection_y": s["tip_deflection"][:, 1]},
+                                                                s["t"], recording_id=f"sphere-impact-{main}")
+            (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return arrays, summary
+
+
+def write_books_recording(path, books, extra, t_extra, recording_id=None):
+    """The energy books (and ``extra`` series on ``t_extra``) as rerun time series; returns the seconds spent."""
+    import time
+    import rerun as rr
+    from fncf_exu.app.recording import TIMELINE
+    start = time.perf_counter()
+    rec = rr.RecordingStream("fncf-exu", recording_id=recording_id)
+    rec.save(str(path))
+
+    def series(entity, t, values):
+        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(t, float))],
+                         columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+    for k, v in books.items():
+        if k != "t":
+            series(f"energy_audit/{k}", books["t"], v)
+    for k, v in extra.items():
+        series(k, t_extra, v)
+    rec.flush()
+    return time.perf_counter() - start
+
+
+def run_drum_two_way(options, out_dir=None, progress=None):
+    """rotor-drum, two-way: (arrays, summary), with the energy audit and the deformed-rotor scene frames."""
+    import time
+    from fncf_exu.coupling.modal_structure import ModalStructure
+    from fncf_exu.rotor.drum import DrumSettings, initial_sphere_positions
+    from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
+    from fncf_exu.rotor.two_way import CoupledDrum
+    from fncf_exu.coupling.dem_loads import substeps
+    model = _model(options)
+    settings = DrumSettings(dem_dt=options.dem_dt, seed=options.seed)
+    geometry = RotorGeometry()
+    every = substeps(options.dt, options.dem_dt)
+    structure = ModalStructure(model, options.make_drive(), options.dem_dt, options.damping()[0])
+    start = time.perf_counter()
+    drum = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
+                       initial_sphere_positions(settings, geometry), options.coupling or "two-way")
+    setup = time.perf_counter() - start
+    rec = {"t": [], "probe_deflection": [], "delta": [], "force": [], "peak_force": [], "drive_torque": [],
+           "support": []}
+    frames = []
+    next_frame = [0.0]
+    acc = {"impulse": np.zeros(2), "peak": 0.0, "drive": structure.drive_impulse}
+    n_total = int(round(options.t_end / options.dem_dt))
+
+    def on_step(d):
+        pts, imp = d.last["points"], d.last["impulses"]
+        if len(imp):
+            acc["impulse"] += imp.sum(axis=0)
+            acc["peak"] = max(acc["peak"], float(np.max(np.linalg.norm(imp, axis=1))) / d.dt)
+        if d.n_steps % every:
+            return
+        h = every * d.dt
+        rec["t"].append(d.t)
+        rec["probe_deflection"].append(structure.node_deflection(PROBE_NODE))
+        rec["delta"].append(structure.q.copy())
+        rec["force"].append(acc["impulse"] / h)
+        rec["peak_force"].append(acc["peak"])
+        rec["drive_torque"].append((structure.drive_impulse - acc["drive"]) / h)
+        acc.update(impulse=np.zeros(2), peak=0.0, drive=structure.drive_impulse)
+        if d.t >= next_frame[0] - 1e-12:
+            frames.append({"t": d.t, "step": len(rec["t"]) - 1, "spheres": d.sphere_states()[0].copy(),
+                           "angle": structure.theta(), "points": pts.copy(), "forces": imp / d.dt if len(imp)
+                           else np.zeros((0, 2))})
+            next_frame[0] += 1.0 / options.scene_rate
+        if progress and (d.n_steps // every) % max(1, n_total // every // 20) == 0:
+            progress(d.n_steps // every, n_total // every, d.t, time.perf_counter() - start)
+
+    drum.run(options.t_end, every=1, callback=on_step)
+    wall = time.perf_counter() - start
+    arrays = {k: np.array(v) for k, v in rec.items()}
+    arrays["positions_end"] = drum.sphere_states()[0]
+    drive_work = drum.books.summary()["drive_work_j"]
+    audit = drum.books.summary(drive_work, "drive work")
+    n = arrays["t"].size
+    m = structure.m
+    weight = drum.n * drum.mass * settings.gravity
+    settle = arrays["t"] <= 0.2
+    summary = {
+        "scenario": "rotor-drum", "coupling": options.coupling or "two-way",
+        "structure": "linear modal body, exact propagator; unresolved modes quasi-static (SPEC §13)",
+        "modes": options.modes, "low_modes": int(np.sum(structure.low)), "dt_s": options.dt, "dem_dt_s": options.dem_dt,
+        "t_end_s": options.t_end, "steps": n, "seed": options.seed, "damping_ratio": options.damping()[0],
+        "material": options.material, "drive": options.drive, "probe_node": PROBE_NODE,
+        "probe_deflection_max_m": float(np.max(np.linalg.norm(arrays["probe_deflection"], axis=1))) if n else 0.0,
+        "probe_deflection_rms_m": float(np.sqrt(np.mean(np.sum(arrays["probe_deflection"] ** 2, axis=1)))) if n else 0.0,
+        "peak_contact_force_n": float(np.max(arrays["peak_force"])) if n else 0.0,
+        "mean_drive_torque_nm": float(np.mean(arrays["drive_torque"][arrays["t"] > 0.3])) if np.any(arrays["t"] > 0.3)
+        else None,
+        "support_over_weight_settling": float(np.mean(arrays["force"][settle, 1]) / weight) if np.any(settle) else None,
+        "energy_audit": audit, "wall_time_s": wall, "setup_time_s": setup,
+        "dem_wall_time_s": drum.wall_time["dem"], "coupling_wall_time_s": drum.wall_time["coupling"],
+        "structure_wall_time_s": drum.wall_time["structure"], "proxy_bodies": len(drum.proxies),
+        "mean_active_modes": float(m),
+    }
+    if out_dir is not None:
+        out = Path(out_dir)
+        books = drum.books.arrays()
+        np.savez_compressed(out / "result.npz", **arrays, **{f"books_{k}": v for k, v in books.items()})
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        from fncf_exu.app.plots import plot_deflection, plot_energy, plot_scene
+        from fncf_exu.app.run import _exaggeration
+        plot_deflection(arrays["t"], arrays["probe_deflection"], out / "deflection.png",
+                        title=f"rotor-drum · two-way · {options.modes} modes · node {PROBE_NODE}", window=0.05,
+                        window_label="last 50 ms")
+        plot_energy(books, out / "energy.png", title=f"rotor-drum · {summary['coupling']} · seed {options.seed} · "
+                    f"residual {100 * audit.get('residual_rel', 0):.2f} % of the drive work")
+        exaggeration, note = _exaggeration(options.exaggeration, summary["probe_deflection_max_m"],
+                                           geometry.paddle_radius)
+        summary["scene_exaggeration"] = exaggeration
+        if frames:
+            shown = [frames[0], min(frames, key=lambda f: abs(f["t"] - min(0.8, options.t_end)))]
+            plot_scene(model, shown, arrays["delta"], settings.drum_radius, settings.sphere_radius, out / "scene.png",
+                       exaggeration=exaggeration, note=note,
+                       title=f"rotor-drum · two-way · the deformed rotor the spheres met ({options.modes} modes)")
+        if options.rerun:
+            from fncf_exu.app.recording import write_recording
+            energy = 0.5 * (model.omega ** 2) * arrays["delta"] ** 2
+            rr_arrays = {"t": arrays["t"], "probe_deflection": arrays["probe_deflection"], "probe_node": PROBE_NODE,
+                         "n_active": np.full(n, m), "active_modes": np.ones((n, m), bool), "mode_energy": energy,
+                         "flexible_energy": energy.sum(axis=1), "constraint_residual": np.zeros(n)}
+            angles = np.array([structure.theta(t) for t in arrays["t"]])
+            seconds = write_recording(out / "recording.rrd", rr_arrays, model, arrays["delta"], angles,
+                                      exaggeration=exaggeration, scene_rate=options.scene_rate,
+                                      recording_id="rotor-drum-two-way",
+                                      drum={"radius": settings.drum_radius, "sphere_radius": settings.sphere_radius,
+                                            "frames": frames})
+            seconds += write_books_recording(out / "energy_audit.rrd", books, {}, books["t"][:0],
+                                             recording_id="rotor-drum-two-way")
+            summary["recording_time_s"] = seconds
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return arrays, summary
