@@ -1,10 +1,11 @@
 """Cost split of rotor-drum: the whole coupled run against pymunk alone on the same scene.
 
-    python tools/bench_drum.py [--t-end 1.0] [--repeats 3] [--out DIR | --update-committed]
+    python tools/bench_drum.py [--t-end 1.0] [--repeats 3] [--coupling two-way|one-way] [--out DIR | --update-committed]
 
 Each repeat runs, in this one process and alternately, (a) pymunk alone (no contact reading, no
-structure) and (b) ``fncf-exu run rotor-drum`` with its defaults (variable basis, 50 modes), and
-reports the median of (b)/(a) with the DEM / coupling / structure split of (b).
+structure) and (b) ``fncf-exu run rotor-drum --coupling C``: two-way (default; the proxy coupling with the modal
+body stepped at every DEM step, fixed 50 modes) or one-way (the replay, variable basis), and reports the median of
+(b)/(a) with the DEM / coupling / structure split of (b).
 """
 import argparse
 import json
@@ -23,6 +24,7 @@ def main(argv=None):
     p.add_argument("--t-end", type=float, default=1.0)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--modes", type=int, default=50)
+    p.add_argument("--coupling", default="two-way", choices=["two-way", "one-way"])
     add_output_options(p, "bench_drum")
     args = p.parse_args(argv)
     out = output_dir(args, "bench_drum", quick=args.t_end != 1.0)
@@ -32,8 +34,9 @@ def main(argv=None):
         pymunk_only = dem.run_dem_only(args.t_end)
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
-            _, summary = run(RunOptions(scenario="rotor-drum", basis="variable", modes=args.modes, t_end=args.t_end,
-                                        reference=False, rerun=False, progress=False), tmp)
+            basis = "variable" if args.coupling == "one-way" else "fixed"
+            _, summary = run(RunOptions(scenario="rotor-drum", basis=basis, modes=args.modes, t_end=args.t_end,
+                                        reference=False, rerun=False, progress=False, coupling=args.coupling), tmp)
             command = time.perf_counter() - start
         rows.append({"pymunk_only_s": pymunk_only, "coupled_loop_s": summary["wall_time_s"],
                      "dem_s": summary["dem_wall_time_s"], "coupling_s": summary["coupling_wall_time_s"],
@@ -41,12 +44,12 @@ def main(argv=None):
                      "ratio": summary["wall_time_s"] / pymunk_only, "mean_active_modes": summary["mean_active_modes"]})
         print(json.dumps(rows[-1]), file=sys.stderr)
     median = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
-    text = (f"rotor-drum, {args.modes} modes, variable basis, t_end {args.t_end:g} s, {args.repeats} alternating "
+    text = (f"rotor-drum --coupling {args.coupling}, {args.modes} modes, t_end {args.t_end:g} s, {args.repeats} alternating "
             f"repeats (medians): pymunk alone {median['pymunk_only_s']:.2f} s; coupled loop "
             f"{median['coupled_loop_s']:.2f} s = DEM with contact reading {median['dem_s']:.2f} s + coupling "
             f"{median['coupling_s']:.2f} s + structure {median['structure_s']:.2f} s; ratio **{median['ratio']:.2f}×** "
             f"(all: {', '.join(format(r['ratio'], '.2f') for r in rows)}).\n")
-    (out / "drum_cost.md").write_text(text)
+    (out / ("drum_cost.md" if args.coupling == "one-way" else "drum_cost_two_way.md")).write_text(text)
     print(text)
     return median, rows
 

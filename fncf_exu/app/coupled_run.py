@@ -137,6 +137,8 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     wall = time.perf_counter() - start
     arrays = {k: np.array(v) for k, v in rec.items()}
     arrays["positions_end"] = drum.sphere_states()[0]
+    arrays["frame_t"] = np.array([f["t"] for f in frames])
+    arrays["frame_spheres"] = np.array([f["spheres"] for f in frames])
     drive_work = drum.books.summary()["drive_work_j"]
     audit = drum.books.summary(drive_work, "drive work")
     n = arrays["t"].size
@@ -154,7 +156,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
         "peak_contact_force_n": float(np.max(arrays["peak_force"])) if n else 0.0,
         "mean_drive_torque_nm": float(np.mean(arrays["drive_torque"][arrays["t"] > 0.3])) if np.any(arrays["t"] > 0.3)
         else None,
-        "support_over_weight_settling": float(np.mean(arrays["force"][settle, 1]) / weight) if np.any(settle) else None,
+        "support_over_weight_settling": float(-np.mean(arrays["force"][settle, 1]) / weight) if np.any(settle) else None,
         "energy_audit": audit, "wall_time_s": wall, "setup_time_s": setup,
         "dem_wall_time_s": drum.wall_time["dem"], "coupling_wall_time_s": drum.wall_time["coupling"],
         "structure_wall_time_s": drum.wall_time["structure"], "proxy_bodies": len(drum.proxies),

@@ -32,6 +32,11 @@ FAR_BIT = 1 << 29           # spheres far from the rotor: no proxy listens to it
 N_COLOURS = 29
 ALL_BITS = 0xFFFFFFFF
 LEVER = 0.1                 # proxy lever arm [m]: sphere-impact residual -0.86 % at 0.01 m, +0.14 % at 0.1 m, +0.24 % at 1 m
+# Neighbour correction (rotor-drum seed 0, 0.3 s, residual in % of the drive work): none −3.8; offset ½ (energy-exact
+# for persistent impulses) with predictor gain 1 / 0.2 / 0.05 / 0.02: −6.3 / −3.0 / −2.4 / −2.6; offset 1 (kinematics-
+# exact, settling clean) gain 0.2: unstable at spin-up (−79); offset ¾, gain 0.05: −1.6.
+PREDICTOR_GAIN = 0.05       # the predicted impulses: exponential average of the last steps' impulses
+OFFSET_FACTOR = 0.75
 MIN_MOBILITY = 1e-12        # 1/kg: a proxy of at most 1e12 kg stands in for an immovable point
 _BODY_FIELDS = (batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
                 | batch.BodyFields.ANGULAR_VELOCITY)
@@ -74,7 +79,7 @@ class CoupledDrum:
     friction) of the rotor's shapes (pymunk multiplies them with the sphere's); None: as DrumDEM."""
 
     def __init__(self, settings, structure, mesh, geometry, positions, coupling="two-way", wall=True,
-                 iterations=DEFAULT_ITERATIONS, rotor_contact=None, velocities=None):
+                 iterations=DEFAULT_ITERATIONS, rotor_contact=None, velocities=None, neighbour_correction=True):
         if coupling not in COUPLINGS:
             raise SettingsError(f"unknown coupling {coupling!r}; choose one of {', '.join(COUPLINGS)}")
         if abs(structure.dt - settings.dem_dt) > 1e-12 * settings.dem_dt:
@@ -98,6 +103,9 @@ class CoupledDrum:
             for b, v in zip(self.spheres, np.asarray(velocities, float)):
                 b.velocity = (float(v[0]), float(v[1]))
         self.sphere_shapes = [next(iter(b.shapes)) for b in self.spheres]
+        ids = np.array([b.id for b in self.spheres], dtype=np.int64)
+        self._sphere_order = np.argsort(ids)
+        self._sphere_ids_sorted = ids[self._sphere_order]
         for shape in self.sphere_shapes:
             shape.filter = pymunk.ShapeFilter(categories=FAR_BIT, mask=ALL_BITS)
         self.n = len(self.spheres)
@@ -113,6 +121,8 @@ class CoupledDrum:
         self.dem_dissipation = 0.0
         self.rotor_work = 0.0                   # work of the kinematic rotor on the spheres (rigid)
         self.cross_term_energy = 0.0
+        self.neighbour_correction = neighbour_correction
+        self._j_last = np.zeros((self.n, 2))
         self.wall_time = {"dem": 0.0, "coupling": 0.0, "structure": 0.0}
         self.last = {}
         self._ids = None
@@ -216,6 +226,14 @@ class CoupledDrum:
             l1 = np.maximum(lam[:, 0], MIN_MOBILITY)
             l2 = np.maximum(lam[:, 1] - lam[:, 0], MIN_MOBILITY)
             g_dt = self.gravity * dt
+            # the other contacts move this one's surface in the same step; separate proxies do not see that. Each
+            # proxy moves ½ Σ_j≠i W_ij J_j faster, J_j predicted by the last step's impulses (exact books when the
+            # impulses persist: ½ JᵀWJ in total, as one body would take them)
+            offset = np.zeros((active.size, 2))
+            if self.neighbour_correction and active.size > 1:
+                phi_low = phi[:, s.low, :]
+                a = np.einsum("kmc,kc->km", phi_low, self._j_last[active] @ R)
+                offset = OFFSET_FACTOR * np.einsum("kmc,km->kc", phi_low, a.sum(axis=0) - a) @ R.T
             for n, i in enumerate(active):
                 body, shapes = self._proxy(n)
                 pieces = tuple(np.flatnonzero(near[i]))
@@ -228,7 +246,7 @@ class CoupledDrum:
                 cog_local = p_star[n] + LEVER * vec[n, :, 0]
                 alpha = theta + beta[n]
                 x_star = R @ (p_star[n] + u[n])                      # world contact point on the deformed boundary
-                v_star = R @ (w * np.array([-(p_star[n, 1] + u[n, 1]), p_star[n, 0] + u[n, 0]]) + du[n])
+                v_star = R @ (w * np.array([-(p_star[n, 1] + u[n, 1]), p_star[n, 0] + u[n, 0]]) + du[n]) + offset[n]
                 omega_p = w + beta_dot[n]
                 cog = x_star + _rot(alpha) @ (cog_local - p_star[n])
                 r = cog - x_star
@@ -289,6 +307,10 @@ class CoupledDrum:
         batch.get_space_arbiters(self.space, _ARB_FIELDS, arb)
         ai = np.frombuffer(arb.int_buf(), dtype=np.int64).reshape(-1, 3)
         af = np.frombuffer(arb.float_buf(), dtype=float).reshape(-1, 10)
+        # pymunk lists arbiters in hash order (of ids that differ run to run): sort them by where they are, so
+        # every sum over contacts adds in the same order
+        arb_order = np.lexsort((af[:, 3], af[:, 2], af[:, 1], af[:, 0]))
+        ai, af = ai[arb_order], af[arb_order]
         n_arb = ai.shape[0]
         # per body: cog, velocity and ω before and after the impulses (static body: all zero)
         order = np.argsort(ids)
@@ -333,6 +355,12 @@ class CoupledDrum:
             if rot.any():
                 points = point[rot]
                 impulses = np.where(a_rot[rot][:, None], J[rot], -J[rot])      # on the rotor
+                other = np.where(a_rot[rot], ai[rot, 1], ai[rot, 0])             # the sphere's body id
+                new = np.zeros((self.n, 2))
+                np.add.at(new, self._sphere_order[np.searchsorted(self._sphere_ids_sorted, other)], impulses)
+                self._j_last += PREDICTOR_GAIN * (new - self._j_last)
+            else:
+                self._j_last *= 1.0 - PREDICTOR_GAIN
                 if self.coupling == "rigid":
                     v_rot = np.where(a_rot[rot][:, None], va0[rot], vb0[rot])
                     self.rotor_work -= float(np.sum(impulses * v_rot))
@@ -368,7 +396,7 @@ class CoupledDrum:
                 half = per.shape[0] // 2
                 a = (per[:half] + per[half:])[:, s.low]
                 total = a.sum(axis=0)
-                self.cross_term_energy += 0.5 * float(total @ total - np.sum(a * a)) + float((s.v[s.low]) @ 0.0)
+                self.cross_term_energy += 0.5 * float(total @ total - np.sum(a * a))
             s.apply_impulse(modal, moment)
         else:
             s.apply_force(modal / self.dt, moment / self.dt)

@@ -1,0 +1,55 @@
+"""rotor-drum with two-way coupling (SPEC §13): determinism, impulse balance, the books on the full drum."""
+import numpy as np
+import pytest
+
+from fncf_exu.coupling.modal_structure import ModalStructure
+from fncf_exu.rotor.drive import RotorDrive
+from fncf_exu.rotor.drum import DrumSettings, initial_sphere_positions
+from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
+from fncf_exu.rotor.two_way import CoupledDrum
+
+
+def _drum(model, coupling="two-way", seed=0):
+    settings, geometry = DrumSettings(seed=seed), RotorGeometry()
+    structure = ModalStructure(model, RotorDrive(), settings.dem_dt, 0.02)
+    return CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
+                       initial_sphere_positions(settings, geometry), coupling)
+
+
+def test_two_way_drum_is_deterministic_and_seed_dependent(rotor50):
+    runs = []
+    for seed in (0, 0, 1):
+        d = _drum(rotor50, seed=seed)
+        d.run(0.02)
+        runs.append((d.sphere_states()[0], d.structure.q.copy()))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    assert not np.array_equal(runs[0][0], runs[2][0])
+
+
+def test_structure_receives_the_rotor_impulses_every_step(rotor50):
+    d = _drum(rotor50)
+    seen = 0
+    for _ in range(100):
+        points, impulses = d.step()
+        if len(impulses):
+            seen += 1
+            total = impulses.sum(axis=0)
+            assert np.allclose(d.last_structure_impulse, total, rtol=0, atol=1e-12 * np.abs(impulses).max())
+    assert seen > 20            # the check ran (the pile rests on the paddles)
+
+
+def test_rigid_drum_books_close(rotor10):
+    """A kinematic rotor: drive work, sphere energies and contact dissipation balance to pymunk's floor."""
+    d = _drum(rotor10, "rigid")
+    d.run(0.03)
+    books = d.books.summary()
+    assert books["dem_dissipation_j"] > 1e-3
+    assert abs(books["residual_j"]) < 1e-3 * books["dem_dissipation_j"]
+
+
+@pytest.mark.slow
+def test_two_way_drum_one_second_residual_within_two_percent_of_the_drive_work(rotor50):
+    d = _drum(rotor50)
+    d.run(1.0)
+    books = d.books.summary()
+    assert abs(books["residual_j"]) <= 0.02 * books["drive_work_j"]

@@ -1,0 +1,129 @@
+"""rotor-drum one-way vs two-way: the table of SPEC §13 (seeds 0 and 1), the comparison figure and the rigid limit.
+
+    python tools/drum_two_way.py [--t-end 1.0] [--seeds 0 1] [--out DIR]
+
+Runs ``fncf-exu run rotor-drum --coupling one-way`` (today's replay, fixed 50 modes) and ``--coupling two-way``
+per seed, writes ``drum_two_way.md`` (max / RMS probe deflection, peak contact force, mean drive torque after
+0.3 s, support / weight while settling, energy residuals) and ``drum_two_way.png``; then the rigid limit
+(E × 1e4, 0.3 s, seed 0): relative RMS of the sphere positions (per 60 Hz scene frame) and of the probe deflection.
+"""
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from fncf_exu.app.run import RunOptions, relative_rms, run
+from fncf_exu.app.tooling import add_output_options, output_dir, run_tool
+from fncf_exu.rotor.drum import DrumSettings
+
+STIFF = "2.5e13,0.39,1140.0,0.020"      # polyamide with E × 1e4
+
+
+def one_way_measures(out, arrays, t_end):
+    from fncf_exu.coupling.dem_loads import ContactHistory
+    h = ContactHistory.load(Path(out) / "contact_force.npz")
+    s = DrumSettings()
+    weight = s.n_spheres * s.sphere_mass * s.gravity
+    d = arrays["probe_deflection"]
+    after = h.t > 0.3
+    return {"t": arrays["t"], "probe": d, "force": h.force, "torque": -h.moment,
+            "max_m": float(np.max(np.linalg.norm(d, axis=1))), "rms_m": float(np.sqrt(np.mean(np.sum(d * d, axis=1)))),
+            "peak_force_n": float(np.max(np.linalg.norm(h.force, axis=1))),
+            "mean_torque_nm": float(np.mean(-h.moment[after])) if after.any() else None,
+            "support": float(-np.mean(h.force[h.t <= 0.2, 1]) / weight)}
+
+
+def two_way_measures(arrays, summary):
+    d = arrays["probe_deflection"]
+    return {"t": arrays["t"], "probe": d, "force": arrays["force"], "torque": arrays["drive_torque"],
+            "max_m": summary["probe_deflection_max_m"], "rms_m": summary["probe_deflection_rms_m"],
+            "peak_force_n": float(np.max(np.linalg.norm(arrays["force"], axis=1))),
+            "mean_torque_nm": summary["mean_drive_torque_nm"], "support": summary["support_over_weight_settling"],
+            "residual_rel": summary["energy_audit"]["residual_rel"]}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--t-end", type=float, default=1.0)
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    p.add_argument("--rigid-t-end", type=float, default=0.3)
+    add_output_options(p, "drum_two_way")
+    args = p.parse_args(argv)
+    out = output_dir(args, "drum_two_way", quick=args.t_end != 1.0)
+    results = {}
+    for seed in args.seeds:
+        for coupling in ("one-way", "two-way"):
+            d = out / f"seed{seed}_{coupling}"
+            d.mkdir(parents=True, exist_ok=True)
+            arrays, summary = run(RunOptions(scenario="rotor-drum", coupling=coupling, seed=seed, t_end=args.t_end,
+                                             rerun=False, progress=False), d)
+            results[seed, coupling] = one_way_measures(d, arrays, args.t_end) if coupling == "one-way" else \
+                two_way_measures(arrays, summary)
+            results[seed, coupling]["wall_time_s"] = summary["wall_time_s"]
+            print(seed, coupling, {k: v for k, v in results[seed, coupling].items() if np.ndim(v) == 0},
+                  file=sys.stderr)
+    rows = ["| seed | coupling | max probe deflection [mm] | RMS [mm] | peak contact force [N] | mean drive torque "
+            "t > 0.3 s [N m] | support / weight, t ≤ 0.2 s | energy residual (% of drive work) |",
+            "|---|---|---|---|---|---|---|---|"]
+    for (seed, coupling), r in results.items():
+        res = r.get("residual_rel")
+        rows.append(f"| {seed} | {coupling} | {1e3 * r['max_m']:.3f} | {1e3 * r['rms_m']:.3f} | {r['peak_force_n']:.1f} | "
+                    f"{r['mean_torque_nm']:.3f} | {r['support']:.3f} | "
+                    f"{'—' if res is None else format(100 * res, '+.2f')} |")
+    text = "\n".join(rows) + "\n"
+    # the rigid limit
+    rig = {}
+    for coupling in ("one-way", "two-way"):
+        d = out / f"rigid_{coupling}"
+        d.mkdir(parents=True, exist_ok=True)
+        rig[coupling] = run(RunOptions(scenario="rotor-drum", coupling=coupling, material=STIFF, t_end=args.rigid_t_end,
+                                       rerun=False, progress=False), d)
+    from fncf_exu.app.run import load_frames
+    frames, _ = load_frames(out / "rigid_one-way" / "dem_frames.npz")
+    a2 = rig["two-way"][0]
+    n = min(len(frames), a2["frame_t"].size)
+    x1 = np.array([f["spheres"] for f in frames[:n]])
+    x2 = a2["frame_spheres"][:n]
+    pos_rms = float(np.sqrt(np.mean(np.sum((x1 - x2) ** 2, axis=2))))
+    s = DrumSettings()
+    probe = relative_rms(a2["probe_deflection"], rig["one-way"][0]["probe_deflection"][:a2["t"].size])
+    text += (f"\nRigid limit (E × 1e4, seed 0, {args.rigid_t_end:g} s): sphere positions differ by {1e3 * pos_rms:.4f} mm "
+             f"RMS over {n} scene frames ({pos_rms / s.drum_radius:.2e} of the drum radius, "
+             f"{pos_rms / s.sphere_radius:.2e} sphere radii); probe deflection relative RMS {probe:.2%}; two-way "
+             f"energy residual {100 * rig['two-way'][1]['energy_audit']['residual_rel']:+.3f} % of the drive work.\n")
+    (out / "drum_two_way.md").write_text(text)
+    plot(results, out / "drum_two_way.png")
+    (out / "drum_two_way.json").write_text(json.dumps(
+        {f"{k[0]}_{k[1]}": {n: v for n, v in r.items() if np.ndim(v) == 0} for k, r in results.items()}, indent=2))
+    print(text)
+    return results
+
+
+def plot(results, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
+    for (seed, coupling), r in results.items():
+        if seed != min(k[0] for k in results):
+            continue
+        axes[0].plot(r["t"], 1e3 * np.linalg.norm(r["probe"], axis=1), lw=0.7, label=coupling)
+        axes[1].plot(r["t"], np.linalg.norm(r["force"], axis=1), lw=0.5, label=coupling)
+        axes[2].plot(r["t"], r["torque"], lw=0.5, label=coupling)
+    axes[0].set_ylabel("|probe deflection| [mm]")
+    axes[1].set_ylabel("|contact force on rotor| [N]")
+    axes[2].set_ylabel("drive torque [N m]")
+    axes[2].set_xlabel("t [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("rotor-drum seed 0: one-way replay vs two-way (proxy) coupling", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    sys.exit(run_tool(main, "drum_two_way.py"))
