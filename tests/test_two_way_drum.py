@@ -9,11 +9,18 @@ from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
 from fncf_exu.rotor.two_way import CoupledDrum
 
 
-def _drum(model, coupling="two-way", seed=0):
+def _drum(model, coupling="two-way", seed=0, drive=None):
     settings, geometry = DrumSettings(seed=seed), RotorGeometry()
-    structure = ModalStructure(model, RotorDrive(), settings.dem_dt, 0.02)
+    structure = ModalStructure(model, drive or RotorDrive(), settings.dem_dt, 0.02)
     return CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
                        initial_sphere_positions(settings, geometry), coupling)
+
+
+@pytest.fixture(scope="module")
+def stiff10(rotor10):
+    from fncf_exu.fem.modal import Material, free_free_modes
+    m = rotor10.material
+    return free_free_modes(rotor_mesh(RotorGeometry()), Material(m.E * 1e4, m.nu, m.rho, m.thickness), n_modes=10)
 
 
 def test_two_way_drum_is_deterministic_and_seed_dependent(rotor50):
@@ -38,13 +45,15 @@ def test_structure_receives_the_rotor_impulses_every_step(rotor50):
     assert seen > 20            # the check ran (the pile rests on the paddles)
 
 
-def test_rigid_drum_books_close(rotor10):
-    """A kinematic rotor: drive work, sphere energies and contact dissipation balance to pymunk's floor."""
-    d = _drum(rotor10, "rigid")
-    d.run(0.03)
+@pytest.mark.parametrize("coupling", ["rigid", "two-way"])
+def test_spinning_drum_books_close_rigid_and_in_the_rigid_limit(rotor10, stiff10, coupling):
+    """A kinematic rotor, and two-way with E × 1e4, spun up at once: the drive work, the sphere energies and the
+    contact dissipation balance to pymunk's floor."""
+    d = _drum(rotor10 if coupling == "rigid" else stiff10, coupling, drive=RotorDrive(t_start=0.0, t_full=0.02))
+    d.run(0.04)
     books = d.books.summary()
-    assert books["dem_dissipation_j"] > 1e-3
-    assert abs(books["residual_j"]) < 1e-3 * books["dem_dissipation_j"]
+    assert books["drive_work_j"] > 0.1
+    assert abs(books["residual_j"]) < 1e-3 * books["drive_work_j"]
 
 
 @pytest.mark.slow

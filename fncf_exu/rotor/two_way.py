@@ -103,7 +103,8 @@ class CoupledDrum:
             for b, v in zip(self.spheres, np.asarray(velocities, float)):
                 b.velocity = (float(v[0]), float(v[1]))
         self.sphere_shapes = [next(iter(b.shapes)) for b in self.spheres]
-        ids = np.array([b.id for b in self.spheres], dtype=np.int64)
+        self._sphere_ids = ids = np.array([b.id for b in self.spheres], dtype=np.int64)
+        self._states = None         # the spheres' state after the last step, read in one batch call
         self._sphere_order = np.argsort(ids)
         self._sphere_ids_sorted = ids[self._sphere_order]
         for shape in self.sphere_shapes:
@@ -115,6 +116,7 @@ class CoupledDrum:
         self.proxies = []                       # [(body, shapes)]
         self._colour = np.full(self.n, -1)
         self._slot_state = []                   # per proxy: (sphere, colour, pieces) of its shape filters
+        self._slot_of, self._free = {}, []      # sphere → its proxy slot; free slots
         self.n_steps = 0
         self.books = EnergyBooks()
         self.gravity_gain = 0.0
@@ -234,37 +236,54 @@ class CoupledDrum:
                 phi_low = phi[:, s.low, :]
                 a = np.einsum("kmc,kc->km", phi_low, self._j_last[active] @ R)
                 offset = OFFSET_FACTOR * np.einsum("kmc,km->kc", phi_low, a.sum(axis=0) - a) @ R.T
-            for n, i in enumerate(active):
+            # all proxies at once (body frame → world by rows @ R.T); same algebra as one at a time
+            cog_local = p_star + LEVER * vec[:, :, 0]
+            alpha = theta + beta
+            ca, sa = np.cos(alpha), np.sin(alpha)
+            x_def = p_star + u
+            x_star = x_def @ R.T                                     # world contact points on the deformed boundary
+            v_star = (w * np.column_stack([-x_def[:, 1], x_def[:, 0]]) + du) @ R.T + offset
+            omega_p = w + beta_dot
+            d = cog_local - p_star
+            r = np.column_stack([ca * d[:, 0] - sa * d[:, 1], sa * d[:, 0] + ca * d[:, 1]])
+            cog = x_star + r
+            v_cog = v_star + omega_p[:, None] * np.column_stack([-r[:, 1], r[:, 0]])
+            v_set = v_cog - g_dt                                     # pymunk adds g·dt before the impulses
+            a_set = alpha - omega_p * dt                             # ... and moves first
+            c_set = cog - v_set * dt
+            cs, ss = np.cos(a_set), np.sin(a_set)
+            origin = c_set - np.column_stack([cs * cog_local[:, 0] - ss * cog_local[:, 1],
+                                              ss * cog_local[:, 0] + cs * cog_local[:, 1]])
+            mass, moment = 1.0 / l1, LEVER * LEVER / l2
+            # a sphere keeps its proxy body while it stays near: pymunk then warm-starts the contact as it does
+            # against one kinematic rotor (new bodies every step would start every contact cold)
+            for i in [i for i in self._slot_of if colour[i] < 0]:
+                self._free.append(self._slot_of.pop(i))
+            for i in active:
+                if int(i) not in self._slot_of:
+                    self._free.sort()
+                    self._slot_of[int(i)] = self._free.pop(0) if self._free else len(self._slot_of)
+            for k, i in enumerate(active):
+                n = self._slot_of[int(i)]
                 body, shapes = self._proxy(n)
                 pieces = tuple(np.flatnonzero(near[i]))
                 state = (int(i), int(colour[i]), pieces)
                 if self._slot_state[n] != state:
-                    for k, shape in enumerate(shapes):
+                    for piece, shape in enumerate(shapes):
                         shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT,
-                                                          mask=(1 << int(colour[i])) if k in pieces else 0)
+                                                          mask=(1 << int(colour[i])) if piece in pieces else 0)
                     self._slot_state[n] = state
-                cog_local = p_star[n] + LEVER * vec[n, :, 0]
-                alpha = theta + beta[n]
-                x_star = R @ (p_star[n] + u[n])                      # world contact point on the deformed boundary
-                v_star = R @ (w * np.array([-(p_star[n, 1] + u[n, 1]), p_star[n, 0] + u[n, 0]]) + du[n]) + offset[n]
-                omega_p = w + beta_dot[n]
-                cog = x_star + _rot(alpha) @ (cog_local - p_star[n])
-                r = cog - x_star
-                v_cog = v_star + omega_p * np.array([-r[1], r[0]])
-                v_set = v_cog - g_dt                                 # pymunk adds g·dt before the impulses
-                a_set = alpha - omega_p * dt                         # ... and moves first
-                c_set = cog - v_set * dt
-                body.mass = float(1.0 / l1[n])
-                body.moment = float(LEVER * LEVER / l2[n])
-                body.center_of_gravity = (float(cog_local[0]), float(cog_local[1]))
-                body.angle = float(a_set)
-                origin = c_set - _rot(a_set) @ cog_local
-                body.position = (float(origin[0]), float(origin[1]))
-                body.velocity = (float(v_set[0]), float(v_set[1]))
-                body.angular_velocity = float(omega_p)
-                placed.append((n, int(i), cog, v_cog, omega_p))
-        for n in range(len(placed), len(self.proxies)):
-            if self._slot_state[n] is not None:
+                body.mass = float(mass[k])
+                body.moment = float(moment[k])
+                body.center_of_gravity = (float(cog_local[k, 0]), float(cog_local[k, 1]))
+                body.angle = float(a_set[k])
+                body.position = (float(origin[k, 0]), float(origin[k, 1]))
+                body.velocity = (float(v_set[k, 0]), float(v_set[k, 1]))
+                body.angular_velocity = float(omega_p[k])
+                placed.append((n, int(i), cog[k], v_cog[k], float(omega_p[k])))
+        used = {n for n, *_ in placed}
+        for n in range(len(self.proxies)):
+            if n not in used and self._slot_state[n] is not None:
                 for shape in self.proxies[n][1]:
                     shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT, mask=0)
                 self._slot_state[n] = None
@@ -282,7 +301,7 @@ class CoupledDrum:
         """One DEM step [t, t + dt]; returns the step's rotor contacts (world points, impulses on the rotor)."""
         s, dt = self.structure, self.dt
         t0 = time.perf_counter()
-        pos, vel, omega = self.sphere_states()
+        pos, vel, omega = self._states if self._states is not None else self.sphere_states()
         placed = []
         if self.coupling == "two-way":
             s.advance()
@@ -319,7 +338,7 @@ class CoupledDrum:
         cog = np.zeros((nb, 2)); v0 = np.zeros((nb, 2)); w0 = np.zeros(nb)
         v1, w1 = fb[:, 2:4].copy(), fb[:, 4].copy()
         cog[:] = fb[:, 0:2]
-        sphere_rows = np.searchsorted(sid, np.array([b.id for b in self.spheres], dtype=np.int64))
+        sphere_rows = np.searchsorted(sid, self._sphere_ids)
         sphere_rows = order[sphere_rows]
         v0[sphere_rows] = vel + self.gravity * dt
         w0[sphere_rows] = omega
@@ -359,11 +378,11 @@ class CoupledDrum:
                 new = np.zeros((self.n, 2))
                 np.add.at(new, self._sphere_order[np.searchsorted(self._sphere_ids_sorted, other)], impulses)
                 self._j_last += PREDICTOR_GAIN * (new - self._j_last)
-            else:
-                self._j_last *= 1.0 - PREDICTOR_GAIN
                 if self.coupling == "rigid":
                     v_rot = np.where(a_rot[rot][:, None], va0[rot], vb0[rot])
                     self.rotor_work -= float(np.sum(impulses * v_rot))
+            else:
+                self._j_last *= 1.0 - PREDICTOR_GAIN
         self._couple(points, impulses)
         self.wall_time["coupling"] += time.perf_counter() - t1
         if self.coupling == "one-way":
@@ -371,6 +390,7 @@ class CoupledDrum:
             s.advance()
             self.wall_time["structure"] += time.perf_counter() - t2
         self.gravity_gain += 0.5 * self.n * self.mass * float(self.gravity @ self.gravity) * dt * dt
+        self._states = new_states
         self._record(new_states)
         self.last = {"points": points, "impulses": impulses}
         return points, impulses
