@@ -62,3 +62,31 @@ def test_two_way_drum_one_second_residual_within_two_percent_of_the_drive_work(r
     d.run(1.0)
     books = d.books.summary()
     assert abs(books["residual_j"]) <= 0.02 * books["drive_work_j"]
+
+
+def test_cli_two_way_drum_writes_audit_scene_and_recording(tmp_path):
+    import json
+    from fncf_exu.app.cli import main
+    from fncf_exu.app.recording import read_series
+    out = tmp_path / "drum"
+    assert main(["run", "rotor-drum", "--coupling", "two-way", "--modes", "10", "--t-end", "0.02", "--out", str(out),
+                 "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["coupling"] == "two-way" and "residual_j" in summary["energy_audit"]
+    for f in ("scene.png", "energy.png", "deflection.png", "recording.rrd"):
+        assert (out / f).exists()
+    series = read_series(out / "recording.rrd")
+    t, residual = series["energy_audit/residual_j"]
+    assert t[-1] == pytest.approx(0.02) and np.all(np.isfinite(residual))
+    # books in the recording = books in the summary
+    assert residual[-1] == pytest.approx(summary["energy_audit"]["residual_j"], rel=1e-12, abs=1e-15)
+
+
+def test_two_way_rejects_what_it_cannot_do(tmp_path):
+    from fncf_exu.app.run import RunOptions
+    from fncf_exu.errors import SettingsError
+    for bad in (dict(solver="exudyn-ffrf"), dict(basis="variable"), dict(checkpoint_every=0.01)):
+        with pytest.raises(SettingsError, match="two-way"):
+            RunOptions(scenario="rotor-drum", coupling="two-way", **bad).validate()
+    with pytest.raises(SettingsError, match="rigid"):
+        RunOptions(scenario="rotor-drum", coupling="rigid").validate()

@@ -36,7 +36,8 @@ def main(argv=None):
             start = time.perf_counter()
             basis = "variable" if args.coupling == "one-way" else "fixed"
             _, summary = run(RunOptions(scenario="rotor-drum", basis=basis, modes=args.modes, t_end=args.t_end,
-                                        reference=False, rerun=False, progress=False, coupling=args.coupling), tmp)
+                                        reference=basis == "fixed", rerun=False, progress=False,
+                                        coupling=args.coupling), tmp)
             command = time.perf_counter() - start
         rows.append({"pymunk_only_s": pymunk_only, "coupled_loop_s": summary["wall_time_s"],
                      "dem_s": summary["dem_wall_time_s"], "coupling_s": summary["coupling_wall_time_s"],

@@ -22,7 +22,7 @@ def run_sphere_impact(options, out_dir=None):
     from fncf_exu.rotor.impact import impact_measures, sphere_impact
     model = _model(options)
     zeta = options.damping()[0]
-    main = options.coupling or "two-way"
+    main = options.coupling_mode()
     runs, series = {}, {}
     for coupling in COUPLINGS:
         drum, s, tip = sphere_impact(model, coupling, dem_dt=options.dem_dt, t_end=options.t_end, damping_ratio=zeta)
@@ -101,7 +101,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     structure = ModalStructure(model, options.make_drive(), options.dem_dt, options.damping()[0])
     start = time.perf_counter()
     drum = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
-                       initial_sphere_positions(settings, geometry), options.coupling or "two-way")
+                       initial_sphere_positions(settings, geometry), options.coupling_mode())
     setup = time.perf_counter() - start
     rec = {"t": [], "probe_deflection": [], "delta": [], "force": [], "peak_force": [], "drive_torque": [],
            "support": []}
@@ -146,7 +146,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     weight = drum.n * drum.mass * settings.gravity
     settle = arrays["t"] <= 0.2
     summary = {
-        "scenario": "rotor-drum", "coupling": options.coupling or "two-way",
+        "scenario": "rotor-drum", "coupling": options.coupling_mode(),
         "structure": "linear modal body, exact propagator; unresolved modes quasi-static (SPEC §13)",
         "modes": options.modes, "low_modes": int(np.sum(structure.low)), "dt_s": options.dt, "dem_dt_s": options.dem_dt,
         "t_end_s": options.t_end, "steps": n, "seed": options.seed, "damping_ratio": options.damping()[0],
@@ -193,9 +193,9 @@ def run_drum_two_way(options, out_dir=None, progress=None):
                                       exaggeration=exaggeration, scene_rate=options.scene_rate,
                                       recording_id="rotor-drum-two-way",
                                       drum={"radius": settings.drum_radius, "sphere_radius": settings.sphere_radius,
-                                            "frames": frames})
-            seconds += write_books_recording(out / "energy_audit.rrd", books, {}, books["t"][:0],
-                                             recording_id="rotor-drum-two-way")
+                                            "frames": frames},
+                                      extra_series={f"energy_audit/{k}": (books["t"], v) for k, v in books.items()
+                                                    if k != "t"})
             summary["recording_time_s"] = seconds
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return arrays, summary

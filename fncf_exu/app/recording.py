@@ -58,7 +58,7 @@ def blueprint(n_modes, exaggeration=None):
 
 
 def write_recording(path, arrays, model, delta, angles, exaggeration=200.0, scene_rate=60.0, series_rate=2000.0,
-                    application_id="fncf-exu", recording_id=None, drum=None):
+                    application_id="fncf-exu", recording_id=None, drum=None, extra_series=None):
     """Write ``path`` (.rrd) from a run's arrays; returns the seconds spent.
 
     Per-mode energies are sampled at ``series_rate`` per second of simulated time (every step when
@@ -66,7 +66,7 @@ def write_recording(path, arrays, model, delta, angles, exaggeration=200.0, scen
     step; the active mask and count exactly, at their change points (held values); the rotor
     outline, from ``delta`` (N, m) and the frame ``angles`` (N,), at ``scene_rate``. ``drum`` (rotor-drum)
     = {"radius", "sphere_radius", "frames"}: the drum wall, the spheres and the contact force arrows
-    are drawn at the DEM snapshots in ``frames``.
+    are drawn at the DEM snapshots in ``frames``. ``extra_series``: {entity: (t, values)} logged as scalars.
     """
     import rerun as rr
 
@@ -92,6 +92,9 @@ def write_recording(path, arrays, model, delta, angles, exaggeration=200.0, scen
     series("probe/x", arrays["probe_deflection"][:, 0])
     series("probe/y", arrays["probe_deflection"][:, 1])
     series("constraints/residual", arrays["constraint_residual"])
+    for entity, (t_extra, values) in (extra_series or {}).items():     # e.g. the energy audit
+        rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=np.asarray(t_extra, float))],
+                         columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
 
     if delta is None:
         rec.flush()

@@ -133,6 +133,10 @@ class RunOptions:
             zeta = DEFAULT_DAMPING_RATIO if self.rayleigh is None else 0.0
         return zeta, None if self.rayleigh is None else tuple(float(x) for x in self.rayleigh)
 
+    def coupling_mode(self):
+        """The run's DEM coupling: ``coupling``, else the scenario's DEFAULT_COUPLING (None for the others)."""
+        return self.coupling or DEFAULT_COUPLING.get(self.scenario)
+
     def make_drive(self):
         from fncf_exu.rotor.drive import RotorDrive
         return RotorDrive(profile=self.drive)
@@ -157,9 +161,9 @@ class RunOptions:
             raise SettingsError(f"scene_rate must be finite and > 0, got {self.scene_rate!r}")
         if self.coupling is not None and self.coupling not in COUPLINGS:
             raise SettingsError(f"unknown coupling {self.coupling!r}; choose one of {', '.join(COUPLINGS)}")
-        if self.scenario == "rotor-drum" and self.coupling == "rigid":
+        if self.scenario == "rotor-drum" and self.coupling_mode() == "rigid":
             raise SettingsError("rotor-drum runs with --coupling one-way or two-way (rigid: sphere-impact)")
-        if self.scenario == "rotor-drum" and self.coupling == "two-way" and (
+        if self.scenario == "rotor-drum" and self.coupling_mode() == "two-way" and (
                 self.solver != "fncf" or self.basis != "fixed" or self.checkpoint_every):
             raise SettingsError("--coupling two-way steps its own modal body with the DEM: it takes --solver fncf, "
                                 "--basis fixed and no checkpoints (use --coupling one-way for those)")
@@ -346,7 +350,7 @@ def _run_rotor(options, out_dir=None, resume=False):
     options.validate()
     if out_dir is not None:
         check_output_dir(out_dir)
-    if options.scenario == "rotor-drum" and options.coupling == "two-way" and not resume:
+    if options.scenario == "rotor-drum" and options.coupling_mode() == "two-way" and not resume:
         from fncf_exu.app.coupled_run import run_drum_two_way
         from fncf_exu.system import print_progress
         if out_dir is not None:
