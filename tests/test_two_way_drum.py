@@ -90,3 +90,15 @@ def test_two_way_rejects_what_it_cannot_do(tmp_path):
             RunOptions(scenario="rotor-drum", coupling="two-way", **bad).validate()
     with pytest.raises(SettingsError, match="rigid"):
         RunOptions(scenario="rotor-drum", coupling="rigid").validate()
+
+
+@pytest.mark.slow
+def test_without_neighbour_correction_the_residual_is_the_missed_cross_terms(rotor50):
+    """Separate proxies miss how one contact moves another: the energy they create is the cross terms of the
+    low modes' jumps (SPEC §13's untested case), measured here to 10 % over settling and the first spin-up."""
+    d = _drum(rotor50)
+    d.neighbour_correction = False
+    d.run(0.3)
+    books = d.books.summary()
+    assert books["residual_j"] < 0
+    assert -books["residual_j"] == pytest.approx(d.cross_term_energy, rel=0.1)

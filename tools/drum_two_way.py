@@ -93,12 +93,42 @@ def main(argv=None):
              f"RMS over {n} scene frames ({pos_rms / s.drum_radius:.2e} of the drum radius, "
              f"{pos_rms / s.sphere_radius:.2e} sphere radii); probe deflection relative RMS {probe:.2%}; two-way "
              f"energy residual {100 * rig['two-way'][1]['energy_audit']['residual_rel']:+.3f} % of the drive work.\n")
+    text += solver_floor(n_frames=n, frames=frames, x2=x2)
     (out / "drum_two_way.md").write_text(text)
     plot(results, out / "drum_two_way.png")
     (out / "drum_two_way.json").write_text(json.dumps(
         {f"{k[0]}_{k[1]}": {n: v for n, v in r.items() if np.ndim(v) == 0} for k, r in results.items()}, indent=2))
     print(text)
     return results
+
+
+def solver_floor(n_frames, frames, x2, t_end=0.1):
+    """pymunk's own iteration error on the one-way drum (50 against 200 solver iterations): the floor under which
+    two sphere paths cannot be told apart; and the two-way rigid limit's difference at the same times."""
+    from fncf_exu.coupling.modal_structure import ModalStructure
+    from fncf_exu.rotor.drive import RotorDrive
+    from fncf_exu.rotor.drum import initial_sphere_positions
+    from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
+    from fncf_exu.rotor.model import rotor_modal_model
+    from fncf_exu.rotor.two_way import CoupledDrum
+    settings, geometry = DrumSettings(seed=0), RotorGeometry()
+    start = initial_sphere_positions(settings, geometry)
+    every = int(round(1.0 / 60.0 / settings.dem_dt * 2))
+    paths = {}
+    for iterations in (50, 200):
+        d = CoupledDrum(settings, ModalStructure(rotor_modal_model(10), RotorDrive(), settings.dem_dt), rotor_mesh(),
+                        geometry, start, "rigid", iterations=iterations)
+        rec = []
+        d.run(t_end, every=every, callback=lambda dd: rec.append((dd.t, dd.sphere_states()[0])))
+        paths[iterations] = rec
+    rows = []
+    for (t, a), (_, b) in zip(paths[50], paths[200]):
+        k = int(np.argmin([abs(f["t"] - t) for f in frames[:n_frames]]))
+        x1 = np.array(frames[k]["spheres"])
+        rows.append(f"{t:.3f} s: {1e3 * np.sqrt(np.mean(np.sum((a - b) ** 2, axis=1))):.4f} mm (pymunk 50 vs 200 "
+                    f"iterations) / {1e3 * np.sqrt(np.mean(np.sum((x1 - x2[k]) ** 2, axis=1))):.4f} mm (two-way rigid "
+                    f"limit vs one-way at t = {frames[k]['t']:.3f} s)")
+    return "\nRMS sphere-position differences: " + "; ".join(rows) + ".\n"
 
 
 def plot(results, path):
