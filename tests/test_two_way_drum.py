@@ -102,3 +102,12 @@ def test_without_neighbour_correction_the_residual_is_the_missed_cross_terms(rot
     books = d.books.summary()
     assert books["residual_j"] < 0
     assert -books["residual_j"] == pytest.approx(d.cross_term_energy, rel=0.1)
+
+
+def test_two_way_sub_cycles_the_records(tmp_path):
+    """dt = 2 dem-dt: the DEM and the modal body still step every 1e-4 s; outputs every 2e-4 s."""
+    from fncf_exu.app.run import RunOptions, run
+    arrays, summary = run(RunOptions(scenario="rotor-drum", coupling="two-way", modes=10, dt=2e-4, dem_dt=1e-4,
+                                     t_end=0.01, rerun=False, progress=False))
+    assert arrays["t"].size == 50 and arrays["t"][0] == pytest.approx(2e-4)
+    assert summary["energy_audit"]["drive_work_j"] == pytest.approx(0.0, abs=1e-12)     # rotor at rest until 0.2 s
