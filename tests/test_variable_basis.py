@@ -48,7 +48,9 @@ def test_factorisation_cache_is_bounded_and_reused(cyclic):
     _, variable = cyclic
     info = variable.info
     assert info["factorization_cache_size"] <= fs.SimulationSettings().factorizationCacheSize
-    assert info["factorization_cache_hits"] > 0
+    # a set change inside the compiled loop updates the previous set's inverse (low rank) instead of a fresh one
+    assert info["set_changes"] > 10
+    assert info["set_inverse_updates"] >= 0.9 * info["set_changes"]
 
 
 @pytest.mark.parametrize("form, size", [("compact", lambda m: (4 + 3 * m, 1 + 2 * m)),

@@ -270,15 +270,7 @@ class GeneralizedAlpha:
         if cached is not None:
             return cached
         nq = q.size
-        templates = self.__dict__.setdefault("_templates", {})
-        tkey = (problem.key[:2], "projection")
-        if tkey not in templates:
-            full = problem.full_problem()
-            x = np.zeros(full.nq + full.nc)
-            x[problem.unknown_index[:nq]] = q
-            q_full = x[:full.nq]
-            templates[tkey] = (self._projection_matrix(full, t1, q_full), full.frame_angle(q_full))
-        A_full, frame = templates[tkey]
+        A_full, frame = self.projection_template(problem, t1, q)
         S = problem.unknown_index
         self.stats.projection_factorizations += 1
         A = A_full[np.ix_(S, S)]
@@ -333,8 +325,55 @@ class GeneralizedAlpha:
             cached = (np.ascontiguousarray(la.inv(J, check_finite=False)), problem.frame_angle(q))
         # C order: the compiled kernels are specialised (and warmed up) for C-contiguous arrays
         self.stats.factorizations += 1
-        self.cache.put(key, cached)
+        self.put_inverse(problem, h, cached[0], cached[1], template is not None)
         return cached[0], cached[1], template is None
+
+    def put_inverse(self, problem, h, Jinv, frame, from_template):
+        """Cache an active set's J⁻¹; ``from_template``: it is the inverse of the template's principal submatrix
+        (the compiled variable basis updates such inverses from set to set, others it replaces)."""
+        key = (problem.key, h, "inverse")
+        self.cache.put(key, (Jinv, frame))
+        exact = self.__dict__.setdefault("_exact_inverses", set())
+        if from_template:
+            exact.discard(key)
+        else:
+            exact.add(key)
+
+    def is_template_inverse(self, problem, h):
+        return (problem.key, h, "inverse") not in self.__dict__.get("_exact_inverses", ())
+
+    def full_template_inverse(self, problem, h):
+        """The full set's template inverse T⁻¹ (the seed rule's all-modes step), once per (system, h)."""
+        templates = self.__dict__.setdefault("_templates", {})
+        key = (problem.key[:2], h, "full-inverse")
+        if key not in templates:
+            templates[key] = np.ascontiguousarray(la.inv(templates[(problem.key[:2], h)][0], check_finite=False))
+        return templates[key]
+
+    def projection_template(self, problem, t1, q):
+        """(A, frame angle): the full set's [[M, C_qᵀ], [C_q, 0]] at q, built once per system."""
+        templates = self.__dict__.setdefault("_templates", {})
+        tkey = (problem.key[:2], "projection")
+        if tkey not in templates:
+            full = problem.full_problem()
+            x = np.zeros(full.nq + full.nc)
+            x[problem.unknown_index[:q.size]] = q
+            q_full = x[:full.nq]
+            templates[tkey] = (self._projection_matrix(full, t1, q_full), full.frame_angle(q_full))
+        return templates[tkey]
+
+    def projection_set_inverse(self, problem, t1, q):
+        """(template A, A[S, S]⁻¹, frame angle) of the projection on this active set: the compiled variable basis
+        updates A⁻¹ from set to set (and derives the columns of :meth:`projection_columns` from it)."""
+        key = (problem.key, "projection-set-inverse")
+        cached = self.cache.get(key)
+        if cached is None:
+            A_full, frame = self.projection_template(problem, t1, q)
+            S = problem.unknown_index
+            self.stats.projection_factorizations += 1
+            cached = (A_full, np.ascontiguousarray(la.inv(A_full[np.ix_(S, S)], check_finite=False)), np.array([frame]))
+            self.cache.put(key, cached)
+        return cached
 
     def _template(self, problem, h, t1, q, lam, beta_p):
         """The full-set iteration matrix and its frame angle, built once per (system, h).

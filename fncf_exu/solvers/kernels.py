@@ -765,6 +765,30 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
 
 
 @njit(cache=True)
+def predicted_energy(q, a, rho_pos, frame_pos, mass_gamma_frame, modal_loads, i, omega, z, f, predicted):
+    """The predictive rule's ½ max(f_k², f_k,next²)/ω_k² for every mode, f_k = φ_kᵀ f̄ (the table ``modal_loads``
+    at steps i and i + 1) − ρᵀ M_γk,frame q̈_frame, in place (f: f_k at step i). z: work (r · frame size):
+    ρ ⊗ q̈_frame once, then one short contiguous dot per mode."""
+    r, nf = rho_pos.size, frame_pos.size
+    for c in range(r):
+        rho = q[rho_pos[c]]
+        for k in range(nf):
+            z[c * nf + k] = rho * a[frame_pos[k]]
+    flat = mass_gamma_frame.reshape(-1)
+    w = r * nf
+    nxt = min(i + 1, modal_loads.shape[0] - 1)      # the coming step's load is known: wake before it acts
+    for mode in range(omega.size):
+        inertial = 0.0
+        base = mode * w
+        for j in range(w):
+            inertial += flat[base + j] * z[j]
+        fk = modal_loads[i, mode] - inertial
+        fn = modal_loads[nxt, mode] - inertial
+        f[mode] = fk
+        predicted[mode] = 0.5 * max(fk * fk, fn * fn) / (omega[mode] * omega[mode])
+
+
+@njit(cache=True)
 def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints, floats, selection, basis, bound,
               rec, i0, i1, projection):
     """Steps i0..i1-1 of a run on tabulated time functions, recording as it goes.
@@ -777,8 +801,8 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     hysteresis (predictive: drop below threshold / hysteresis), constraint tolerance]; a converged step
     whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound Σ|δ_k| max|φ_k|
     of a body exceeds its limit (TOO_LARGE) stops the run, step i not kept.
-    basis = (active modes, δ positions, ρ positions, frame positions, ω, dwell_until, modal patterns
-    (n_fn, m), M_γ,frame) of the body whose basis may change; bound = (δ positions, max|φ|/limit, body);
+    basis = (active modes, δ positions, ρ positions, frame positions, ω, dwell_until, external modal loads
+    φ_kᵀ f̄ per step (n_steps, m), M_γ,frame) of the body whose basis may change; bound = (δ positions, max|φ|/limit, body);
     rec = (δ, δ̇, active, residual, energy, q positions, q record, v record, λ positions, λ record).
     projection = (Pc = [[M, C_qᵀ], [C_q, 0]]⁻¹[:, nq:], its frame angle, F' table, F'' table, q pairs, λ pairs,
     [project, sweeps, project λ]): after each converged step q̇ and (q̈, λ) are projected onto the velocity and
@@ -786,7 +810,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     """
     Pc, frame_p_arr, F1_table, F2_table, qpx, qpy, cpx, cpy, pflags, split = projection
     project, sweeps, with_lam = pflags[0] != 0, pflags[1], pflags[2] != 0
-    active, delta_pos, rho_pos, frame_pos, omega, dwell_until, modal_patterns, mass_gamma_frame = basis
+    active, delta_pos, rho_pos, frame_pos, omega, dwell_until, modal_loads, mass_gamma_frame = basis
     bound_pos, bound_w, bound_body = bound
     rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, rq_pos, rec_q, rv_rec, rl_pos, rec_lam = rec
     h, c_acc, bt, gm = floats[0], floats[1], floats[2], floats[4]
@@ -817,15 +841,9 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     d2_work = np.empty(nq + nc)
     A_work = np.empty((nq + nc, nq + nc)) if (project and ints[0] < 0) else np.empty((0, 0))
     pconst = projection_constants(P, nq, project and ints[0] < 0)
-    n_load = 0
-    load_fns = np.empty(modal_patterns.shape[0], dtype=np.int64)   # columns that load the basis body's modes
-    for j in range(modal_patterns.shape[0]):
-        for mode in range(modal_patterns.shape[1]):
-            if modal_patterns[j, mode] != 0.0:
-                load_fns[n_load] = j
-                n_load += 1
-                break
-    load_fns = load_fns[:n_load]
+    z_work = np.empty(r * frame_pos.size)
+    f_work = np.empty(m)
+    p_work = np.empty(m)
     for i in range(i0, i1):
         for k in range(nq):
             q_base[k] = q[k] + h * v[k] + h * h * (0.5 - bt) * acc[k]
@@ -899,37 +917,566 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
                     if rec_energy[i, active[k]] < thr:
                         return SELECT, i, iterations, norms, previous_total
             continue
-        # predictive: quasi-static modal load energy of every mode
-        a_frame = np.empty(frame_pos.size)
-        for k in range(frame_pos.size):
-            a_frame[k] = a[frame_pos[k]]
-        inertia = mass_gamma_frame @ a_frame
-        change = False
-        nxt = min(i + 1, F_table.shape[0] - 1)     # the coming step's load is known: wake before it acts
-        F_next = F_table[nxt]
+        # predictive: quasi-static modal load energy of every mode (:func:`predicted_energy`)
+        predicted_energy(q, a, rho_pos, frame_pos, mass_gamma_frame, modal_loads, i, omega, z_work, f_work, p_work)
+        drop = thr / hysteresis
+        for k in range(ma):
+            mode = active[k]
+            if rec_energy[i, mode] < drop and p_work[mode] < drop and dwell_until[mode] <= t_table[i]:
+                return SELECT, i, iterations, norms, previous_total
         for mode in range(m):
-            f = 0.0
-            f_next = 0.0
-            for j in load_fns:
-                if F[j] != 0.0:
-                    f += F[j] * modal_patterns[j, mode]
-                if F_next[j] != 0.0:
-                    f_next += F_next[j] * modal_patterns[j, mode]
-            inertial = 0.0
-            for c in range(r):
-                inertial += q[rho_pos[c]] * inertia[mode * r + c]
-            f -= inertial
-            f_next -= inertial
-            predicted = 0.5 * max(f * f, f_next * f_next) / (omega[mode] * omega[mode])
-            if rec_active[i, mode]:
-                drop = thr / hysteresis
-                if rec_energy[i, mode] < drop and predicted < drop and dwell_until[mode] <= t_table[i]:
-                    change = True
-            elif predicted > thr:
-                change = True
-            if change:
+            if p_work[mode] > thr and not rec_active[i, mode]:
                 return SELECT, i, iterations, norms, previous_total
     return DONE, i1, iterations, norms.copy(), previous_total
+
+
+# ---- the variable basis inside the compiled loop (SPEC §4): the set changes without a return to Python -------------
+FLOP_FRESH = 2.0          # a LAPACK inverse costs about 2 n³ flops (LU + inversion); the updates below count theirs
+
+
+@njit(cache=True)
+def _set_unknowns(active_mask, delta_f, gamma_f, rows_f, nqf, ncf):
+    """(keep_q, keep_c, qmap, cmap, S) of the active set: its coordinates and rows in full numbering, their
+    positions (−1: dropped), and its [q; λ] unknowns in the full [q; λ] (sorted)."""
+    kq = np.ones(nqf, dtype=np.bool_)
+    kc = np.ones(ncf, dtype=np.bool_)
+    for k in range(active_mask.size):
+        if not active_mask[k]:
+            kq[delta_f[k]] = False
+            for c in range(gamma_f.shape[1]):
+                kq[gamma_f[k, c]] = False
+                kc[rows_f[k, c]] = False
+    qmap = np.full(nqf, -1, dtype=np.int64)
+    cmap = np.full(ncf, -1, dtype=np.int64)
+    nq = 0
+    for i in range(nqf):
+        if kq[i]:
+            qmap[i] = nq
+            nq += 1
+    nc = 0
+    for i in range(ncf):
+        if kc[i]:
+            cmap[i] = nc
+            nc += 1
+    keep_q = np.empty(nq, dtype=np.int64)
+    keep_c = np.empty(nc, dtype=np.int64)
+    S = np.empty(nq + nc, dtype=np.int64)
+    for i in range(nqf):
+        if qmap[i] >= 0:
+            keep_q[qmap[i]] = i
+            S[qmap[i]] = i
+    for i in range(ncf):
+        if cmap[i] >= 0:
+            keep_c[cmap[i]] = i
+            S[nq + cmap[i]] = nqf + i
+    return keep_q, keep_c, qmap, cmap, S
+
+
+@njit(cache=True)
+def _keep2(a, b, ma, mb):
+    """Positions t with ma[a[t]] ≥ 0 and mb[b[t]] ≥ 0 (mb may be None-like: size 0 skips it)."""
+    out = np.empty(a.size, dtype=np.int64)
+    n = 0
+    for t in range(a.size):
+        if ma[a[t]] >= 0 and (mb.size == 0 or mb[b[t]] >= 0):
+            out[n] = t
+            n += 1
+    return out[:n]
+
+
+@njit(cache=True)
+def _mapped(x, sel, m):
+    out = np.empty(sel.size, dtype=np.int64)
+    for t in range(sel.size):
+        out[t] = m[x[sel[t]]] if m.size else x[sel[t]]
+    return out
+
+
+@njit(cache=True)
+def _picked(x, sel):
+    out = np.empty(sel.size, dtype=x.dtype)
+    for t in range(sel.size):
+        out[t] = x[sel[t]]
+    return out
+
+
+@njit(cache=True)
+def _by_function(row, j, coef, ptr, qmap, n_fn):
+    """A load table grouped by time function (CSR ``ptr``) on the kept rows (and columns j, if given)."""
+    sel = _keep2(row, j, qmap, qmap if j.size else np.zeros(0, dtype=np.int64))
+    new_ptr = np.zeros(n_fn + 1, dtype=np.int64)
+    t = 0
+    for f in range(n_fn):
+        while t < sel.size and sel[t] < ptr[f + 1]:
+            t += 1
+        new_ptr[f + 1] = t
+    return sel, new_ptr
+
+
+@njit(cache=True)
+def reduce_kernel_data(Pf, keep_q, qmap, cmap):
+    """The kernel tuple P of an active set from the full set's by index selection (the same arrays, in the same
+    order, as :class:`fncf_exu.system.assembly.ReducedArrays`: every term touching a dropped unknown vanishes)."""
+    (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = Pf
+    nq = keep_q.size
+    Mr = np.empty((nq, nq))
+    for a in range(nq):
+        for b in range(nq):
+            Mr[a, b] = M[keep_q[a], keep_q[b]]
+    e = np.zeros(0, dtype=np.int64)
+    sk = _keep2(k_r, k_c, qmap, qmap)
+    sd = _keep2(d_r, d_c, qmap, qmap)
+    sq = _keep2(cq_j, cq_k, qmap, qmap)
+    sq2 = np.empty(sq.size, dtype=np.int64)
+    n = 0
+    for t in sq:
+        if cmap[cq_row[t]] >= 0:
+            sq2[n] = t
+            n += 1
+    sq = sq2[:n]
+    sl = _keep2(cl_row, cl_j, cmap, qmap)
+    sc = _keep2(cc_row, cc_row, cmap, e)
+    n_fn = ql_ptr.size - 1
+    sql, ql_ptr_r = _by_function(ql_row, ql_j, ql_coef, ql_ptr, qmap, n_fn)
+    sqc, qc_ptr_r = _by_function(qc_row, e, qc_coef, qc_ptr, qmap, n_fn)
+    return (Mr, _mapped(k_r, sk, qmap), _mapped(k_c, sk, qmap), _picked(k_v, sk),
+            _mapped(d_r, sd, qmap), _mapped(d_c, sd, qmap), _picked(d_v, sd),
+            _mapped(cq_row, sq, cmap), _mapped(cq_j, sq, qmap), _mapped(cq_k, sq, qmap), _picked(cq_coef, sq),
+            _mapped(cl_row, sl, cmap), _mapped(cl_j, sl, qmap), _picked(cl_coef, sl), _mapped(cl_fn, sl, e),
+            _mapped(cc_row, sc, cmap), _picked(cc_coef, sc), _mapped(cc_fn, sc, e),
+            _mapped(ql_row, sql, qmap), _mapped(ql_j, sql, qmap), _picked(ql_coef, sql), ql_ptr_r,
+            _mapped(qc_row, sqc, qmap), _picked(qc_coef, sqc), qc_ptr_r)
+
+
+@njit(cache=True)
+def set_inverse(G, S_old, S_new, T, G_full, from_template):
+    """(T[S_new, S_new])⁻¹ from G = (T[S_old, S_old])⁻¹: the dropped unknowns D leave by the block-inverse
+    identity T_KK⁻¹ = G_KK − G_KD G_DD⁻¹ G_DK, the started ones B enter by the Schur complement
+    T_BB − T_BK T_KK⁻¹ T_KB; O(n²(|D| + |B|)) instead of a fresh O(n³) inverse, which is used where it is
+    cheaper (large changes) or G is no template inverse (``from_template`` false); ``G_full`` (T⁻¹, or 0 × 0)
+    serves the full set. Returns (inverse, how: 0 update, 1 fresh, 2 full)."""
+    nT = T.shape[0]
+    n_new = S_new.size
+    if n_new == nT and G_full.shape[0] == nT:
+        return G_full.copy(), 2
+    pos_new = np.full(nT, -1, dtype=np.int64)
+    for a in range(n_new):
+        pos_new[S_new[a]] = a
+    n_old = S_old.size
+    kp = np.empty(n_old, dtype=np.int64)     # positions in S_old of the kept unknowns, then of the dropped
+    dp = np.empty(n_old, dtype=np.int64)
+    nK, nD = 0, 0
+    in_old = np.zeros(nT, dtype=np.bool_)
+    for a in range(n_old):
+        in_old[S_old[a]] = True
+        if pos_new[S_old[a]] >= 0:
+            kp[nK] = a
+            nK += 1
+        else:
+            dp[nD] = a
+            nD += 1
+    kp, dp = kp[:nK], dp[:nD]
+    B = np.empty(n_new, dtype=np.int64)
+    nB = 0
+    for a in range(n_new):
+        if not in_old[S_new[a]]:
+            B[nB] = S_new[a]
+            nB += 1
+    B = B[:nB]
+    cost_update = 2.0 * n_old * n_old * nD + FLOP_FRESH * nD ** 3 + 6.0 * nK * nK * nB + FLOP_FRESH * nB ** 3
+    if not from_template or FLOP_FRESH * float(n_new) ** 3 <= cost_update:
+        A = np.empty((n_new, n_new))
+        for a in range(n_new):
+            for b in range(n_new):
+                A[a, b] = T[S_new[a], S_new[b]]
+        return np.ascontiguousarray(np.linalg.inv(A)), 1
+    GK = np.empty((nK, nK))
+    for a in range(nK):
+        for b in range(nK):
+            GK[a, b] = G[kp[a], kp[b]]
+    if nD:
+        GKD = np.empty((nK, nD))
+        GDK = np.empty((nD, nK))
+        GDD = np.empty((nD, nD))
+        for a in range(nK):
+            for b in range(nD):
+                GKD[a, b] = G[kp[a], dp[b]]
+                GDK[b, a] = G[dp[b], kp[a]]
+        for a in range(nD):
+            for b in range(nD):
+                GDD[a, b] = G[dp[a], dp[b]]
+        GK -= GKD @ np.linalg.solve(GDD, GDK)
+    out = np.empty((n_new, n_new))
+    pk = np.empty(nK, dtype=np.int64)
+    for a in range(nK):
+        pk[a] = pos_new[S_old[kp[a]]]
+    if nB == 0:
+        for a in range(nK):
+            for b in range(nK):
+                out[pk[a], pk[b]] = GK[a, b]
+        return out, 0
+    JKB = np.empty((nK, nB))
+    JBK = np.empty((nB, nK))
+    JBB = np.empty((nB, nB))
+    for a in range(nK):
+        ka = S_old[kp[a]]
+        for b in range(nB):
+            JKB[a, b] = T[ka, B[b]]
+            JBK[b, a] = T[B[b], ka]
+    for a in range(nB):
+        for b in range(nB):
+            JBB[a, b] = T[B[a], B[b]]
+    X = GK @ JKB
+    Y = JBK @ GK
+    Sinv = np.ascontiguousarray(np.linalg.inv(JBB - JBK @ X))
+    XS = X @ Sinv
+    top = GK + XS @ Y
+    SY = Sinv @ Y
+    pb = np.empty(nB, dtype=np.int64)
+    for a in range(nB):
+        pb[a] = pos_new[B[a]]
+    for a in range(nK):
+        for b in range(nK):
+            out[pk[a], pk[b]] = top[a, b]
+        for b in range(nB):
+            out[pk[a], pb[b]] = -XS[a, b]
+            out[pb[b], pk[a]] = -SY[b, a]
+    for a in range(nB):
+        for b in range(nB):
+            out[pb[a], pb[b]] = Sinv[a, b]
+    return out, 0
+
+
+@njit(cache=True)
+def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, n_functions, dense_fraction=0.25):
+    """:func:`split_columns` with its Woodbury columns (:func:`woodbury_columns`), compiled: ``A_ct`` the
+    template's C_q[:, ρ]ᵀ (2, nc)."""
+    nr, ncol = Pc.shape
+    pmax = 0.0
+    for i in range(nr):
+        for j in range(ncol):
+            pmax = max(pmax, abs(Pc[i, j]))
+    tol = 1e-15 * pmax
+    nz = np.empty((nr, ncol), dtype=np.bool_)
+    for i in range(nr):
+        for j in range(ncol):
+            nz[i, j] = abs(Pc[i, j]) > tol
+    cols_l = np.empty(ncol, dtype=np.int64)
+    nc_d = 0
+    for j in range(ncol):
+        cnt = 0
+        for i in range(nr):
+            if nz[i, j]:
+                cnt += 1
+        if cnt > dense_fraction * nr:
+            cols_l[nc_d] = j
+            nc_d += 1
+    cols = cols_l[:nc_d]
+    rows_l = np.empty(nr, dtype=np.int64)
+    nr_d = 0
+    for i in range(nr):
+        cnt = 0
+        for j in cols:
+            if nz[i, j]:
+                cnt += 1
+        if cnt > dense_fraction * nc_d:
+            rows_l[nr_d] = i
+            nr_d += 1
+    rows = rows_l[:nr_d]
+    for i in rows:
+        for j in cols:
+            nz[i, j] = False
+    ns = 0
+    for i in range(nr):
+        for j in range(ncol):
+            if nz[i, j]:
+                ns += 1
+    s_row = np.empty(ns, dtype=np.int64)
+    s_col = np.empty(ns, dtype=np.int64)
+    s_val = np.empty(ns)
+    t = 0
+    n_sq = 0
+    for i in range(nr):
+        for j in range(ncol):
+            if nz[i, j]:
+                s_row[t], s_col[t], s_val[t] = i, j, Pc[i, j]
+                if i < nq:
+                    n_sq += 1
+                t += 1
+    Dt = np.empty((nc_d, nr_d))
+    for a in range(nc_d):
+        for b in range(nr_d):
+            Dt[a, b] = Pc[rows[b], cols[a]]
+    n_dq = 0
+    for i in rows:
+        if i < nq:
+            n_dq += 1
+    n = Ainv.shape[0]
+    wc = np.empty((2, n))
+    for i in range(n):
+        wc[0, i] = Ainv[i, rot_c]
+        wc[1, i] = Ainv[i, rot_s]
+    nc = n - nq
+    memo = np.full(nq + n_functions + 4 * nc + 16, np.nan)
+    return (Dt, rows, cols, n_dq, s_row, s_col, s_val, n_sq, wc, A_ct.copy(), memo)
+
+
+@njit(cache=True)
+def _set_data(active_mask, lay_f, Pf, nqf, ncf, group_f, pxf, pyf, rotf, bound_f, rec_idx, dwell_until, modal_loads,
+              omega, mgf):
+    """Everything :func:`integrate` takes that depends on the active set, built from the full set's arrays."""
+    delta_f, gamma_f, rows_f, rho_f, frame_f = lay_f
+    keep_q, keep_c, qmap, cmap, S = _set_unknowns(active_mask, delta_f, gamma_f, rows_f, nqf, ncf)
+    nq = keep_q.size
+    P = reduce_kernel_data(Pf, keep_q, qmap, cmap)
+    group = np.empty(nq, dtype=np.int64)
+    for a in range(nq):
+        group[a] = group_f[keep_q[a]]
+    pos = np.empty(nqf + ncf, dtype=np.int64)
+    for i in range(nqf):
+        pos[i] = qmap[i]
+    for i in range(ncf):
+        pos[nqf + i] = nq + cmap[i] if cmap[i] >= 0 else -1
+    npx = 0
+    for t in range(pxf.size):
+        if pos[pxf[t]] >= 0:
+            npx += 1
+    px = np.empty(npx, dtype=np.int64)
+    py = np.empty(npx, dtype=np.int64)
+    n = 0
+    for t in range(pxf.size):
+        if pos[pxf[t]] >= 0:
+            px[n], py[n] = pos[pxf[t]], pos[pyf[t]]
+            n += 1
+    ma = 0
+    for k in range(active_mask.size):
+        if active_mask[k]:
+            ma += 1
+    active = np.empty(ma, dtype=np.int64)
+    delta_pos = np.empty(ma, dtype=np.int64)
+    n = 0
+    for k in range(active_mask.size):
+        if active_mask[k]:
+            active[n], delta_pos[n] = k, qmap[delta_f[k]]
+            n += 1
+    rho_pos = _mapped(rho_f, np.arange(rho_f.size), qmap)
+    frame_pos = _mapped(frame_f, np.arange(frame_f.size), qmap)
+    basis = (active, delta_pos, rho_pos, frame_pos, omega, dwell_until, modal_loads, mgf)
+    b_pos, b_w, b_owner = bound_f
+    sel = _keep2(b_pos, b_pos, qmap, np.zeros(0, dtype=np.int64))
+    bound = (_mapped(b_pos, sel, qmap), _picked(b_w, sel), _picked(b_owner, sel))
+    q_index, lam_index = rec_idx
+    rq_pos = _mapped(q_index, np.arange(q_index.size), qmap)
+    rl_pos = _mapped(lam_index, np.arange(lam_index.size), cmap)
+    rot = np.array([qmap[rotf[0]], qmap[rotf[1]]], dtype=np.int64)
+    return keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos
+
+
+@njit(cache=True)
+def _set_projection(Ainv, A_T, S, nq, rot, n_functions):
+    """(Pc, q pairs, λ pairs, split) of the projection on an active set from its A⁻¹."""
+    n = S.size
+    nc = n - nq
+    Pc = np.ascontiguousarray(Ainv[:, nq:])
+    A_ct = np.empty((2, nc))
+    for i in range(nc):
+        A_ct[0, i] = A_T[S[nq + i], S[rot[0]]]
+        A_ct[1, i] = A_T[S[nq + i], S[rot[1]]]
+    split = split_columns_compiled(Pc, nq, Ainv, A_ct, rot[0], rot[1], n_functions)
+    return Pc, split
+
+
+@njit(cache=True)
+def _pairs(px, py, nq, q_level):
+    n = 0
+    for t in range(px.size):
+        if (px[t] < nq) == q_level:
+            n += 1
+    ox = np.empty(n, dtype=np.int64)
+    oy = np.empty(n, dtype=np.int64)
+    n = 0
+    shift = 0 if q_level else nq
+    for t in range(px.size):
+        if (px[t] < nq) == q_level:
+            ox[n], oy[n] = px[t] - shift, py[t] - shift
+            n += 1
+    return ox, oy
+
+
+@njit(cache=True)
+def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template, Pf, F_table, t_table, ints, floats,
+                       selection, rules, dwell_until, modal_loads, omega, mgf, lay_f, group_f, pxf, pyf, rotf,
+                       bound_f, rec_f, J_T, G_full, A_T, i0, i1, proj_f, events, counters):
+    """:func:`integrate` with the variable basis deciding and applying its active-set changes here (SPEC §4;
+    the rules of :class:`fncf_exu.solvers.basis.VariableBasis`, frame reuse only).
+
+    A change carries the state like :func:`fncf_exu.system.main_system._change_active_set` (dropped modes leave
+    exactly zero, started ones start at the rule's restart values with γ = δ ρ consistent) and the inverses by
+    :func:`set_inverse` from the full-set templates J_T, A_T. ``rules`` = [dwell periods, dwell time];
+    ``lay_f`` = (δ (m), γ (m, r), mode rows (m, r), ρ, frame) of the basis body in full numbering; ``rec_f`` as
+    ``rec`` of :func:`integrate` with the recorded full coordinates and rows in place of their positions;
+    ``proj_f`` = (frame angle, F', F'', flags, Pc and split for no projection); ``events`` (cap, 5): (t, mode,
+    modal energy, measured energy, threshold) of each drop, grown as needed; ``counters`` = [events,
+    reactivations, changes, fresh inverses, updated inverses, compiled stretches].
+    Returns (status, i, iterations, norms, q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template, events)."""
+    nqf = group_f.size
+    ncf = J_T.shape[0] - nqf
+    frame_p_arr, F1_table, F2_table, pflags, Pc0, split0 = proj_f
+    project = pflags[0] != 0
+    rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, q_index, rec_q, rec_v, lam_index, rec_lam = rec_f
+    m = omega.size
+    r = lay_f[1].shape[1]
+    delta_f, gamma_f, rho_f = lay_f[0], lay_f[1], lay_f[3]
+    rule = int(selection[0])
+    thr_abs, thr_rel, hysteresis = selection[1], selection[2], selection[4]
+    n_fn = F_table.shape[1]
+    keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos = _set_data(
+        active_mask, lay_f, Pf, nqf, ncf, group_f, pxf, pyf, rotf, bound_f, (q_index, lam_index), dwell_until,
+        modal_loads, omega, mgf)
+    nq = keep_q.size
+    Pc, split = Pc0, split0
+    if project:
+        Pc, split = _set_projection(Ainv, A_T, S, nq, rot, n_fn)
+    qpx, qpy = _pairs(px, py, nq, True)
+    cpx, cpy = _pairs(px, py, nq, False)
+    step_ints = ints.copy()
+    step_ints[0], step_ints[1] = rot[0], rot[1]
+    iterations = 0
+    refreshes = 0.0
+    norms = np.zeros(4)
+    f = np.empty(m)
+    predicted = np.empty(m)
+    z_work = np.empty(r * lay_f[4].size)
+    i = i0
+    while i < i1:
+        rec = (rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, rq_pos, rec_q, rec_v, rl_pos, rec_lam)
+        projection = (Pc, frame_p_arr, F1_table, F2_table, qpx, qpy, cpx, cpy, pflags, split)
+        prev_in = selection[3]
+        status, i_ret, its, norms, prev_out = integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py,
+                                                        step_ints, floats, selection, basis, bound, rec, i, i1,
+                                                        projection)
+        selection[3] = prev_out
+        counters[5] += 1
+        iterations += its
+        refreshes += norms[3]
+        norms[3] = refreshes
+        i_end = i_ret + 1 if status == SELECT else i_ret
+        for k in range(rq_pos.size):           # recorded coordinates of dropped modes are zero
+            if rq_pos[k] < 0:
+                for s in range(i, i_end):
+                    rec_q[s, k] = 0.0
+                    rec_v[s, k] = 0.0
+        if status != SELECT:
+            return (status, i_ret, iterations, norms, q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template,
+                    events)
+        s_i = i_ret
+        seg_start = i
+        i = i_ret + 1
+        step_ints[3] = 0
+        # the rule (VariableBasis.select), on the converged step s_i
+        active = basis[0]
+        ma = active.size
+        t = t_table[s_i]
+        total = 0.0
+        for k in range(ma):
+            total += rec_energy[s_i, active[k]]
+        thr = max(thr_abs, thr_rel * total)
+        new_mask = active_mask.copy()
+        restart_d = np.zeros(m)
+        restart_v = np.zeros(m)
+        n_drop = 0
+        woke = False
+        if events.shape[0] < counters[0] + ma:
+            grown = np.empty((2 * events.shape[0] + ma, 5))
+            grown[:counters[0]] = events[:counters[0]]
+            events = grown
+        if rule == 2:
+            previous = prev_in
+            if s_i > seg_start:
+                previous = 0.0
+                for k in range(ma):
+                    previous += rec_energy[s_i - 1, active[k]]
+            if total > previous:
+                if ma < m:
+                    counters[1] += 1
+                    new_mask[:] = True
+                    woke = True
+            else:
+                for k in range(ma):
+                    e = rec_energy[s_i, active[k]]
+                    if not e >= thr:
+                        new_mask[active[k]] = False
+                        ev = events[counters[0]]
+                        ev[0], ev[1], ev[2], ev[3], ev[4] = t, active[k], e, e, thr
+                        counters[0] += 1
+                        n_drop += 1
+        else:
+            predicted_energy(q, a, basis[2], basis[3], mgf, modal_loads, s_i, omega, z_work, f, predicted)
+            drop = thr / hysteresis
+            for k in range(ma):
+                mode = active[k]
+                e = rec_energy[s_i, mode]
+                if not (e >= drop or predicted[mode] >= drop or t < dwell_until[mode]):
+                    new_mask[mode] = False
+                    ev = events[counters[0]]
+                    ev[0], ev[1], ev[2], ev[3], ev[4] = t, mode, e, e, drop
+                    counters[0] += 1
+                    n_drop += 1
+            for mode in range(m):
+                if predicted[mode] > thr and not active_mask[mode]:
+                    if not woke:
+                        counters[1] += 1
+                        woke = True
+                    new_mask[mode] = True
+                    dwell_until[mode] = t + max(rules[0] * 2 * np.pi / omega[mode], rules[1])
+                    restart_d[mode] = f[mode] / (omega[mode] * omega[mode])
+                    if s_i > 0:
+                        rate = (modal_loads[s_i, mode] - modal_loads[s_i - 1, mode]) / (t - t_table[s_i - 1])
+                        restart_v[mode] = rate / (omega[mode] * omega[mode])
+        if n_drop == 0 and not woke:
+            continue
+        # carry the state to the new set
+        counters[2] += 1
+        qf, vf, af, accf = np.zeros(nqf), np.zeros(nqf), np.zeros(nqf), np.zeros(nqf)
+        lamf = np.zeros(ncf)
+        for k in range(nq):
+            qf[keep_q[k]], vf[keep_q[k]], af[keep_q[k]], accf[keep_q[k]] = q[k], v[k], a[k], acc[k]
+        for k in range(keep_c.size):
+            lamf[keep_c[k]] = lam[k]
+        for mode in range(m):
+            if new_mask[mode] and not active_mask[mode]:
+                dk, vk = restart_d[mode], restart_v[mode]
+                qf[delta_f[mode]], vf[delta_f[mode]] = dk, vk
+                for c in range(r):
+                    g = gamma_f[mode, c]
+                    rho, rho_d, rho_dd = qf[rho_f[c]], vf[rho_f[c]], af[rho_f[c]]
+                    qf[g] = dk * rho
+                    vf[g] = vk * rho + dk * rho_d
+                    af[g] = 2 * (vk * rho_d) + dk * rho_dd
+                    accf[g] = af[g]
+        S_old = S
+        active_mask = new_mask
+        keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos = _set_data(
+            active_mask, lay_f, Pf, nqf, ncf, group_f, pxf, pyf, rotf, bound_f, (q_index, lam_index), dwell_until,
+            modal_loads, omega, mgf)
+        nq = keep_q.size
+        q, v, a, acc = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
+        for k in range(nq):
+            q[k], v[k], a[k], acc[k] = qf[keep_q[k]], vf[keep_q[k]], af[keep_q[k]], accf[keep_q[k]]
+        lam = np.empty(keep_c.size)
+        for k in range(keep_c.size):
+            lam[k] = lamf[keep_c[k]]
+        Jinv, how = set_inverse(Jinv, S_old, S, J_T, G_full, jinv_template)
+        counters[3 if how == 1 else 4] += 1
+        jinv_template = True
+        if project:
+            Ainv = set_inverse(Ainv, S_old, S, A_T, np.zeros((0, 0)), True)[0]
+            Pc, split = _set_projection(Ainv, A_T, S, nq, rot, n_fn)
+        qpx, qpy = _pairs(px, py, nq, True)
+        cpx, cpy = _pairs(px, py, nq, False)
+        step_ints[0], step_ints[1] = rot[0], rot[1]
+    return DONE, i1, iterations, norms, q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template, events
 
 
 def warm_up():

@@ -17,7 +17,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from fncf_exu.solvers.basis import FixedBasis
+from fncf_exu.solvers.basis import FixedBasis, VariableBasis
 from fncf_exu.items.body_fncf import FNCFBody, resolve_form
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 from fncf_exu.solvers.generalized_alpha import GeneralizedAlpha, GeneralizedAlphaSettings, NewtonSettings, State
@@ -533,24 +533,24 @@ class Problem:
         lay = self.body.layout(self.active_modes)
         return self.body.coordinate_energy(lay, q[self.body_slice], v[self.body_slice])
 
-    def basis_data(self, dwell):
-        """The ``basis`` tuple of :func:`fncf_exu.solvers.kernels.integrate` (cached: ``dwell`` is updated in place)."""
+    def basis_data(self, dwell, modal_loads):
+        """The ``basis`` tuple of :func:`fncf_exu.solvers.kernels.integrate` (cached: ``dwell`` is updated in place;
+        ``modal_loads``: the run's table of φ_kᵀ f̄, (n_steps, m))."""
         cached = getattr(self, "_basis_data", None)
-        if cached is not None and cached[5] is dwell:
+        if cached is not None and cached[5] is dwell and cached[6] is modal_loads:
             return cached
-        self._basis_data = self._make_basis_data(dwell)
+        self._basis_data = self._make_basis_data(dwell, modal_loads)
         return self._basis_data
 
-    def _make_basis_data(self, dwell):
+    def _make_basis_data(self, dwell, modal_loads):
         i64 = np.int64
         if self.body is None:
             e = np.zeros(0, dtype=i64)
-            return (e, e, e, e, np.zeros(0), np.zeros(0), np.zeros((len(self.mbs.full.functions), 0)),
-                    np.zeros((0, 0)))
+            return (e, e, e, e, np.zeros(0), np.zeros(0), np.zeros((1, 0)), np.zeros((0, 0)))
         lay, body = self.lay, self.body
         return (np.ascontiguousarray(self.active_modes, dtype=i64), lay.delta.astype(i64), lay.rho.astype(i64),
-                np.concatenate([lay.t, lay.rho]).astype(i64), body.omega, dwell,
-                np.ascontiguousarray(self.modal_patterns), body.mass_gamma_frame)
+                np.concatenate([lay.t, lay.rho]).astype(i64), body.omega, dwell, modal_loads,
+                np.ascontiguousarray(body.mass_gamma_frame))
 
     def bound_data(self, limits):
         """The ``bound`` tuple of :func:`fncf_exu.solvers.kernels.integrate`: every FNCF body's δ positions
@@ -989,7 +989,18 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
     i = start
     n_run = tables.n_valid
     mbs._run_table = (times, tables.values)
+    m = result.delta.shape[1]
+    tables.modal_loads = (np.ascontiguousarray(tables.values @ problem.modal_patterns) if rule == 1
+                          else np.zeros((1, m)))
+    in_kernel = (rule > 0 and problem._rot[0] >= 0 and isinstance(basis, VariableBasis)
+                 and getattr(solver, "in_kernel_selection", True))
     try:
+        if in_kernel:       # the set changes inside the compiled loop: no return to Python per change
+            if progress is None and not checkpoints.every_steps:
+                chunk = n_steps
+            _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
+                           q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps)
+            return
         _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
                        q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps)
     finally:
@@ -1014,7 +1025,7 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
             q, v, a, acc, lam, P, tables.values, times, Jinv, problem.group, problem._px, problem._py, ints, floats,
-            selection, problem.basis_data(dwell), problem.bound_data(solver.deflection_limits), rec, i, stop,
+            selection, problem.basis_data(dwell, tables.modal_loads), problem.bound_data(solver.deflection_limits), rec, i, stop,
             _projection_data(solver, problem, times[i], q, tables))
         _store_records(result, problem, rec, i, i_ret + (1 if status == kernels.SELECT else 0))
         solver.stats.newton_iterations += iterations
@@ -1055,6 +1066,130 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         raise solver._diverged(what, i + 1, times[i], [tuple(norms)], problem)
     if tables.error is not None:
         raise tables.error
+
+
+def _variable_layout(mbs):
+    """(δ (m), γ (m, r), mode rows (m, r), ρ, frame) of the basis body in full numbering (kernels.integrate_variable)."""
+    body, b = mbs.body, mbs.basis_body
+    obj = mbs.objects[b]
+    full_lay = body.layout(None)
+    start = mbs.coordinate_index(b)[0]
+    m, r = body.m, body.r
+    d0 = start + body.d + body.r
+    modes = np.arange(m)
+    delta = (d0 + modes).astype(np.int64)
+    gamma = (d0 + m + r * modes[:, None] + np.arange(r)).astype(np.int64)
+    rows = np.asarray(obj.rows, dtype=np.int64)[full_lay.n_orth + r * modes[:, None] + np.arange(r)]
+    rho = (start + full_lay.rho).astype(np.int64)
+    frame = np.concatenate([start + full_lay.t, start + full_lay.rho]).astype(np.int64)
+    return delta, np.ascontiguousarray(gamma), np.ascontiguousarray(rows), rho, frame
+
+
+def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
+                   q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps):
+    """:func:`_compiled_loop` for a :class:`VariableBasis` under frame reuse: the kernel decides and applies the
+    set changes (kernels.integrate_variable); Python only for matrix refreshes, progress and checkpoints."""
+    from fncf_exu.solvers import kernels
+    body, full = mbs.body, mbs.full
+    m = body.m
+    full_problem = mbs.problem(None)
+    Pf = full_problem.kernel_data()
+    nt = solver.newton
+    rot = mbs.rotation
+    pxf = np.concatenate([rot.coords, full.nq + rot.rows]).astype(np.int64)
+    pyf = np.concatenate([rot.coords + 1, full.nq + rot.rows + 1]).astype(np.int64)
+    rotf = np.array([rot.cos, rot.sin], dtype=np.int64)
+    rules = np.array([getattr(basis, "dwell_periods", 0.0), getattr(basis, "dwell_time", 0.0)])
+    mask = np.zeros(m, dtype=bool)
+    mask[problem.active_modes] = True
+    events = np.empty((max(64, 4 * m), 5))
+    counters = np.zeros(6, dtype=np.int64)
+    vstats = solver.__dict__.setdefault("variable_stats", {"set_changes": 0, "set_inverse_fresh": 0,
+                                                           "set_inverse_updates": 0, "compiled_stretches": 0})
+    lay_f = _variable_layout(mbs)
+    bound_f = full_problem.bound_data(solver.deflection_limits)
+    ga = solver.alpha_settings
+    project = bool(ga.projectVelocityAcceleration) and problem.nc > 0
+    fresh_needed = False
+    while i < n_run:
+        Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
+        templated = solver.is_template_inverse(problem, h)
+        J_T = solver._template(problem, h, times[i], q, lam, solver.beta_prime(h))[0]
+        G_full = solver.full_template_inverse(problem, h) if selection[0] == 2 else np.zeros((0, 0))
+        if project:
+            A_T, Ainv, frame_p = solver.projection_set_inverse(problem, times[i], q)
+            proj_f = (frame_p, tables.rates, tables.accelerations, np.array([1, ga.projectionRefinementSweeps,
+                      bool(ga.projectMultipliers)], dtype=np.int64), np.zeros((1, 0)),
+                      kernels.split_columns(np.zeros((1, 0)), 1))
+        else:
+            A_T, Ainv = np.zeros((0, 0)), np.zeros((0, 0))
+            d = _projection_data(solver, problem, times[i], q, tables)
+            proj_f = (d[1], d[2], d[3], d[8], d[0], d[9])
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
+        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
+                           solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
+                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
+                           CONVERGED_CONSTRAINTS * nt.constraintTolerance, solver.alpha_m, solver.alpha_f])
+        rec_f = (result.delta, result.delta_dot, result.active_modes, result.constraint_residual,
+                 result.selection_energy, result.q_index, result.rec_q, result.rec_v, result.lam_index, result.rec_lam)
+        stop = min(n_run, (i // chunk + 1) * chunk)
+        (status, i_ret, iterations, norms, q, v, a, acc, lam, mask, Jinv, Ainv, templated, events) = \
+            kernels.integrate_variable(
+                q, v, a, acc, lam, mask, Jinv, Ainv, templated, Pf, tables.values, times, ints, floats, selection,
+                rules, dwell, tables.modal_loads, body.omega, body.mass_gamma_frame, lay_f,
+                full_problem.group, pxf, pyf, rotf, bound_f, rec_f, J_T,
+                G_full, A_T, i, stop, proj_f, events, counters)
+        new_active = np.flatnonzero(mask)
+        if not np.array_equal(new_active, problem.active_modes):
+            problem = mbs.problem(new_active)
+            solver.put_inverse(problem, h, Jinv, frame0, templated)
+            if project:
+                solver.cache.put((problem.key, "projection-set-inverse"), (A_T, Ainv, frame_p))
+        for e in events[:counters[0]]:
+            basis.events.append((float(e[0]), int(e[1]), float(e[2]), float(e[3]), float(e[4])))
+        basis.reactivations += int(counters[1])
+        vstats["set_changes"] += int(counters[2])
+        vstats["set_inverse_fresh"] += int(counters[3])
+        vstats["set_inverse_updates"] += int(counters[4])
+        vstats["compiled_stretches"] += int(counters[5])
+        solver.stats.factorizations += int(counters[3])
+        counters[:] = 0
+        solver.stats.newton_iterations += iterations
+        solver.stats.factorizations += int(norms[3])
+        solver.stats.jacobian_updates += int(norms[3])
+        fresh_needed = False
+        if status == kernels.DONE:
+            solver.stats.steps += i_ret - i
+            result.completed = i = i_ret
+            if checkpoints.due(i):
+                checkpoints.save(i, problem, State(times[i - 1], q, v, a, acc, lam), result, basis)
+            if progress and (i % chunk == 0 or i == n_steps):
+                progress(i, n_steps, times[i - 1], time.perf_counter() - wall_start)
+            continue
+        solver.stats.steps += i_ret - i
+        result.completed = i = i_ret
+        if status == kernels.REFRESH or (status == kernels.NOT_CONVERGED and not fresh):
+            fresh_needed = True
+            continue
+        _raise_status(solver, status, norms, i, times, problem)
+    if tables.error is not None:
+        raise tables.error
+
+
+def _raise_status(solver, status, norms, i, times, problem):
+    from fncf_exu.solvers import kernels
+    nt = solver.newton
+    if status == kernels.TOO_LARGE:
+        what = (f"the deflection bound Σ|δ_k| max|φ_k| exceeds maximumDeflection by a factor {norms[2]:.3g}: "
+                f"far outside the small-deformation range of a linear modal body (running away?)")
+    elif status == kernels.CONSTRAINTS_VIOLATED:
+        what = (f"converged increments but constraint residual {norms[1]:.3e} > newton.constraintTolerance="
+                f"{nt.constraintTolerance:g} (the solution is running away)")
+    elif status == kernels.NOT_FINITE:
+        what = "Newton increment is not finite"
+    else:
+        what = f"Newton did not converge in {nt.maxIterations} iterations"
+    raise solver._diverged(what, i + 1, times[i], [tuple(norms)], problem)
 
 
 def _projection_data(solver, problem, t, q, tables):
@@ -1100,7 +1235,7 @@ def _info(solver, basis, wall):
             "jacobian_updates": s.jacobian_updates, "factorizations": s.factorizations,
             "factorization_cache_hits": s.cache_hits, "factorization_cache_size": len(solver.cache),
             "projection_factorizations": s.projection_factorizations,
-            **basis.summary()}
+            **getattr(solver, "variable_stats", {}), **basis.summary()}
 
 
 def _record(result, i, problem, state):
