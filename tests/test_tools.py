@@ -10,17 +10,24 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_variable_basis_benchmark_quick(tmp_path, monkeypatch):
     module = runpy.run_path(str(ROOT / "tools" / "bench_variable_basis.py"))
     monkeypatch.chdir(tmp_path)                     # no --out: the default folder, relative to where it runs
-    speed, rows = module["main"](["--quick", "--repeats", "3"])
+    data = module["main"](["--quick", "--repeats", "3"])
     assert not (tmp_path / "benchmarks").exists()
-    for name in ("variable_basis.csv", "variable_basis.md", "variable_basis.png"):
+    for name in ("variable_basis.json", "variable_basis.csv", "variable_basis.md", "variable_basis.png"):
         assert (tmp_path / "out" / "bench_variable_basis" / name).stat().st_size > 500
-    assert len(speed["ratios"]) == 3 and speed["error"] < 0.01
-    predictive = [r for r in rows if r["rule"] == "predictive" and r["energy"] == "modal"]
-    errors = [r["error"] for r in predictive]
+    c = data["cyclic"]
+    assert len(c["walls"]["variable"]) == 3 and c["variable_error_vs_reference"] < 0.01
+    # the best fixed basis is the fewest lowest modes reaching the variable basis' error against the reference
+    errors, best = c["fixed_errors_vs_reference"], c["best_fixed"]
+    assert errors[best] <= c["variable_error_vs_reference"]
+    assert all(e > c["variable_error_vs_reference"] for m, e in errors.items() if m < best)
+    predictive = [r for r in data["sweep"] if r["rule"] == "predictive" and r["energy"] == "modal"]
+    errors = [r["error_vs_reference"] for r in predictive]
     counts = [r["mean_active"] for r in predictive]
     assert errors == sorted(errors, reverse=True) and counts == sorted(counts)    # thresholds 1e-2 → 1e-6
     for r in predictive:
         assert r["discarded_energy"] <= r["discard_bound"]
+    drum = data["drum"][0]
+    assert drum["variable_error_vs_fixed50"] < 0.01 and drum["mean_active"] < 25
 
 
 def test_figure2_script(tmp_path):

@@ -1,21 +1,26 @@
 """Work-precision: stepping wall time against probe error, for every method family, on one case.
 
-    python tools/bench_work_precision.py [--scenario rotor-cyclic|rotor-drum] [--quick]
+    python tools/bench_work_precision.py [--scenario rotor-cyclic|rotor-drum] [--quick] [--undamped]
+                                         [--damping-ratio Z] [--initial-state static|rest]
                                          [--repeats 3] [--workers 2] [--scheduler ADDRESS]
                                          [--out DIR | --update-committed]
 
-Reference: FNCF, fixed 50-mode basis, dt = 1.25e-5. Configurations: FNCF fixed m ∈ {5, 10, 20, 50};
-FNCF variable basis, seed and default (predictive) rules, threshold_rel 1e-2 … 1e-8; Exudyn
-``ObjectFFRFreducedOrder`` m ∈ {5, 10, 20, 50}; each at dt ∈ {4e-4, 2e-4, 1e-4}. Each configuration runs
-``--repeats`` times, interleaved (repeat-major submission), and its median stepping wall time is kept.
-rotor-drum replays one recorded contact history (piecewise constant per DEM step, averaged over
-coarser steps), so every configuration sees the same loads.
+The cases are damped (ζ = 0.02, the rotor default) and statically started (SolveStatic) unless
+``--undamped`` (ζ = 0 and a start at rest: the runs before damping, kept reproducible) or the explicit options
+say otherwise. Reference for rotor-cyclic: the dt-converged solution of tools/reference.py (Richardson
+extrapolation, cached; its own error estimate is printed); for rotor-drum, FNCF fixed 50 modes at
+dt = 1.25e-5 on the same (replayed) loads. Configurations: FNCF fixed m ∈ {5, 10, 20, 50}; FNCF variable
+basis, seed and default (predictive) rules, threshold_rel 1e-2 … 1e-8; Exudyn ``ObjectFFRFreducedOrder``
+m ∈ {5, 10, 20, 50} with the same modal damping and the same static start; each at
+dt ∈ {4e-4, 2e-4, 1e-4, 5e-5}. Each configuration runs ``--repeats`` times, interleaved (repeat-major
+submission), and its median stepping wall time is kept. rotor-drum replays one recorded contact history
+(piecewise constant per DEM step, averaged over coarser steps), so every configuration sees the same loads.
 
 Runs go through a standard executor: local processes by default, or a dask.distributed cluster
 (``--scheduler ADDRESS``) for sweeps that outgrow one machine. Timings from parallel workers share
 the machine, so compare them as ratios within one sweep.
-Writes ``work_precision_<scenario>.csv``, ``.md`` and ``.png`` in ``--out`` (default out/bench_work_precision);
-``--update-committed`` replaces the committed ones in benchmarks/.
+Writes ``work_precision_<scenario>[_undamped].csv``, ``.md`` and ``.png`` in ``--out`` (default
+out/bench_work_precision); ``--update-committed`` replaces the committed ones in benchmarks/.
 """
 import argparse
 import csv
@@ -30,16 +35,18 @@ import numpy as np
 REF_DT = 1.25e-5
 
 
-def case(scenario, history_path, model, form="compact"):
+def case(scenario, history_path, model, form="compact", damping_ratio=0.0):
     """(make_system(model), loads for Exudyn, drive) of a scenario."""
     from fncf_exu.rotor.cases import rotor_cyclic_system, rotor_drum_system
     if scenario == "rotor-cyclic":
-        mbs = rotor_cyclic_system(model, form)
-        return (lambda: rotor_cyclic_system(model, form)), mbs.load_list, mbs.drive_function
+        make = lambda: rotor_cyclic_system(model, form, damping_ratio=damping_ratio)
+        mbs = make()
+        return make, mbs.load_list, mbs.drive_function
     from fncf_exu.coupling.dem_loads import ContactHistory, replay_loads
     history = ContactHistory.load(history_path)
-    mbs = rotor_drum_system(model, history, form)
-    return (lambda: rotor_drum_system(model, history, form)), replay_loads(history), mbs.drive_function
+    make = lambda: rotor_drum_system(model, history, form, damping_ratio=damping_ratio)
+    mbs = make()
+    return make, replay_loads(history), mbs.drive_function
 
 
 def resample(history_path, dt, out_path):
@@ -69,29 +76,38 @@ def run_config(config):
     from fncf_exu.rotor.model import rotor_modal_model
     from fncf_exu.rotor.mesher import PROBE_NODE
     model = rotor_modal_model(50).truncated(config["modes"])
-    make, loads, drive = case(config["scenario"], config.get("history"), model)
+    make, loads, drive = case(config["scenario"], config.get("history"), model,
+                              damping_ratio=config.get("damping_ratio", 0.0))
     dt, t_end = config["dt"], config["t_end"]
+    settings = fs.time_step_settings(dt, t_end)
+    mbs = make()
+    if config.get("initial_state", "rest") == "static":
+        fs.SolveStatic(mbs, settings)
     if config["family"] == "exudyn-ffrf":
         from fncf_exu.bridges.exudyn import run_exudyn_ffrf
-        out = run_exudyn_ffrf(model, drive, loads, PROBE_NODE, dt, t_end)
+        obj = mbs.objects[0]
+        out = run_exudyn_ffrf(model, drive, loads, PROBE_NODE, dt, t_end, damping=obj.modal_damping(),
+                              initial_modal_coordinates=obj.initialModalCoordinates,
+                              initial_modal_velocities=obj.initialModalVelocities)
         return {"wall_s": out["wall_time_s"], "deflection": out["probe_deflection"], "t": out["t"]}
     basis = None
     if config["family"].startswith("fncf-variable"):
         rule = config["family"].split("-")[-1]
         basis = VariableBasis(config["modes"], threshold_rel=config["threshold"], reactivation=rule)
-    result = fs.SolveDynamic(make(), fs.time_step_settings(dt, t_end), basis=basis)
+    result = fs.SolveDynamic(mbs, settings, basis=basis)
     a = result.arrays()
     return {"wall_s": result.info["wall_time_s"], "deflection": a["sensor_values"][:, 0], "t": a["t"],
             "mean_active": float(a["n_active"].mean())}
 
 
-def configurations(scenario, quick, t_end, histories):
-    dts = [2e-4, 1e-4] if quick else [4e-4, 2e-4, 1e-4]
+def configurations(scenario, quick, t_end, histories, damping_ratio=0.0, initial_state="rest"):
+    dts = [2e-4, 1e-4] if quick else [4e-4, 2e-4, 1e-4, 5e-5]
     modes = [5, 50] if quick else [5, 10, 20, 50]
     thresholds = [1e-2, 1e-4] if quick else [10.0 ** -k for k in range(2, 9)]
     out = []
     for dt in dts:
-        base = {"scenario": scenario, "dt": dt, "t_end": t_end, "history": histories.get(dt)}
+        base = {"scenario": scenario, "dt": dt, "t_end": t_end, "history": histories.get(dt),
+                "damping_ratio": damping_ratio, "initial_state": initial_state}
         out += [{**base, "family": "fncf-fixed", "modes": m, "threshold": None} for m in modes]
         for rule in ("seed", "predictive"):
             out += [{**base, "family": f"fncf-variable-{rule}", "modes": 50, "threshold": thr} for thr in thresholds]
@@ -113,16 +129,23 @@ def sweep(configs, repeats, executor):
 def main(argv=None):
     from fncf_exu.app.run import relative_rms
     from fncf_exu.app.tooling import add_output_options, output_dir
+    from fncf_exu.rotor.cases import DEFAULT_DAMPING_RATIO
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="rotor-cyclic", choices=["rotor-cyclic", "rotor-drum"])
     p.add_argument("--quick", action="store_true", help="a short, small sweep (a check that this works)")
+    p.add_argument("--undamped", action="store_true", help="ζ = 0 and a start at rest (the runs before damping)")
+    p.add_argument("--damping-ratio", type=float, default=None, help=f"default {DEFAULT_DAMPING_RATIO}")
+    p.add_argument("--initial-state", default=None, choices=["static", "rest"], help="default static")
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--scheduler", default=None, help="dask.distributed scheduler address")
     p.add_argument("--t-end", type=float, default=None)
+    p.add_argument("--reference-dir", default="out/reference")
     add_output_options(p, "bench_work_precision")
     args = p.parse_args(argv)
     out = output_dir(args, "bench_work_precision", quick=args.quick or args.t_end is not None)
+    zeta = args.damping_ratio if args.damping_ratio is not None else (0.0 if args.undamped else DEFAULT_DAMPING_RATIO)
+    start = args.initial_state or ("rest" if args.undamped else "static")
     t_end = args.t_end or (0.05 if args.quick else 1.0)
     repeats = args.repeats if not args.quick else max(1, min(args.repeats, 3))
     tmp = Path(tempfile.mkdtemp(prefix="work-precision-"))
@@ -132,40 +155,70 @@ def main(argv=None):
         from fncf_exu.coupling.dem_loads import contact_history
         from fncf_exu.rotor.mesher import rotor_mesh
         contact_history(DrumDEM(DrumSettings(), contacts="rotor"), rotor_mesh(), 1e-4, t_end).save(tmp / "h.npz")
-        for dt in (REF_DT, 1e-4, 2e-4, 4e-4):
+        for dt in (REF_DT, 5e-5, 1e-4, 2e-4, 4e-4):
             histories[dt] = str(resample(tmp / "h.npz", dt, tmp / f"h-{dt:g}.npz"))
-    configs = configurations(args.scenario, args.quick, t_end, histories)
-    reference_config = {"scenario": args.scenario, "dt": REF_DT if not args.quick else 2.5e-5, "t_end": t_end,
-                        "family": "fncf-fixed", "modes": 50, "threshold": None,
-                        "history": histories.get(REF_DT)}
+    configs = configurations(args.scenario, args.quick, t_end, histories, zeta, start)
     if args.scheduler:
         from distributed import Client
         client = Client(args.scheduler)
         executor = client.get_executor()
     else:
         executor = ProcessPoolExecutor(max_workers=args.workers)
+    reference_note = ""
     with executor:
-        reference = executor.submit(run_config, reference_config).result()
+        if args.scenario == "rotor-cyclic":
+            import importlib.util
+            spec = importlib.util.spec_from_file_location("reference_tool", Path(__file__).with_name("reference.py"))
+            ref_tool = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(ref_tool)
+            options = ref_tool._options(scenario="rotor-cyclic", modes=50, t_end=t_end, damping_ratio=zeta,
+                                        initial_state=start)
+            levels = (2, 4) if args.quick else (4, 8, 16)
+            ref = ref_tool.converged_reference(options, 1e-4, levels, args.reference_dir)
+            reference = {"t": ref["t"], "deflection": ref["probe_deflection"]}
+            est = float(ref["error_estimate"])
+            reference_note = (f"the dt-converged solution (tools/reference.py: Richardson from dt = 1e-4/{levels[-2]} "
+                              f"and 1e-4/{levels[-1]}, FNCF fixed 50 modes; its own error estimate "
+                              f"{'n/a' if not np.isfinite(est) else f'{est:.1e}'})")
+            error_of = lambda r: ref_tool.error_against(ref, r["t"], r["deflection"])
+        else:
+            reference_config = {"scenario": args.scenario, "dt": REF_DT if not args.quick else 2.5e-5, "t_end": t_end,
+                                "family": "fncf-fixed", "modes": 50, "threshold": None, "damping_ratio": zeta,
+                                "initial_state": start, "history": histories.get(REF_DT)}
+            reference = executor.submit(run_config, reference_config).result()
+            reference_note = f"FNCF fixed 50 modes at dt = {reference_config['dt']:g} on the same replayed loads"
+            ref_t, ref_d = reference["t"], reference["deflection"]
+            error_of = lambda r: relative_rms(r["deflection"], ref_d[int(round(r["t"][0] / ref_t[0])) - 1::
+                                                                      int(round(r["t"][0] / ref_t[0]))])
         results = sweep(configs, repeats, executor)
-    ref_t, ref_d = reference["t"], reference["deflection"]
     fixed_same_dt = {c["dt"]: r for c, r in zip(configs, results) if c["family"] == "fncf-fixed" and c["modes"] == 50}
     rows = []
     for c, r in zip(configs, results):
-        stride = int(round(c["dt"] / reference_config["dt"]))
         rows.append({"family": c["family"], "modes": c["modes"], "threshold_rel": c["threshold"], "dt": c["dt"],
-                     "wall_s": r["wall_s"], "error_vs_reference": relative_rms(r["deflection"], ref_d[stride - 1::stride]),
+                     "wall_s": r["wall_s"], "error_vs_reference": error_of(r),
                      "error_vs_fixed50_same_dt": relative_rms(r["deflection"], fixed_same_dt[c["dt"]]["deflection"]),
                      "mean_active": r["mean_active"]})
-    stem = f"work_precision_{args.scenario}"
+    stem = f"work_precision_{args.scenario}" + ("_undamped" if zeta == 0.0 and start == "rest" else "")
     with open(out / f"{stem}.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    text = _markdown(rows, args, t_end, reference_config["dt"], repeats)
+    text = _markdown(rows, args, t_end, reference_note, repeats, zeta, start)
     (out / f"{stem}.md").write_text(text)
-    _plot(rows, out / f"{stem}.png", args.scenario, t_end)
+    _plot(rows, out / f"{stem}.png", args.scenario + f" (ζ = {zeta:g}, {start} start)", t_end)
     print(text)
     return rows
+
+
+def dt_needed(rows, limit):
+    """{(family, m or threshold): the largest swept dt whose error vs the reference is ≤ limit (None: none)}."""
+    out = {}
+    for r in rows:
+        key = (r["family"], r["modes"] if r["threshold_rel"] is None else r["threshold_rel"])
+        out.setdefault(key, None)
+        if r["error_vs_reference"] <= limit and (out[key] is None or r["dt"] > out[key]):
+            out[key] = r["dt"]
+    return out
 
 
 def _pareto(rows, key, limit):
@@ -176,10 +229,10 @@ def _pareto(rows, key, limit):
     return best
 
 
-def _markdown(rows, args, t_end, ref_dt, repeats):
-    lines = [f"{args.scenario}, t_end = {t_end:g} s, reference FNCF fixed 50 modes at dt = {ref_dt:g}; "
+def _markdown(rows, args, t_end, reference_note, repeats, zeta, start):
+    lines = [f"{args.scenario}, ζ = {zeta:g}, {start} start, t_end = {t_end:g} s; reference: {reference_note}; "
              f"wall = median stepping time of {repeats} interleaved repeats.", ""]
-    for key, label in (("error_vs_reference", "against the dt-converged reference"),
+    for key, label in (("error_vs_reference", "against the reference"),
                        ("error_vs_fixed50_same_dt", "against the fixed 50-mode basis at the same dt")):
         best = _pareto(rows, key, 0.01)
         if not best:
@@ -191,6 +244,12 @@ def _markdown(rows, args, t_end, ref_dt, repeats):
         if "fncf-variable-predictive" in best and "exudyn-ffrf" in best:
             ratio = best["exudyn-ffrf"]["wall_s"] / best["fncf-variable-predictive"]["wall_s"]
             lines.append(f"  → the variable basis is {ratio:.1f}× faster than the fastest Exudyn FFRF at that error.")
+    need1, need01 = dt_needed(rows, 0.01), dt_needed(rows, 0.001)
+    lines += ["", "**dt needed** (largest swept dt whose error against the reference is ≤ 1 % / ≤ 0.1 %; — none):", "",
+              "| family | m / threshold | dt for 1 % | dt for 0.1 % |", "|---|---|---|---|"]
+    fmt = lambda x: "—" if x is None else f"{x:g}"
+    for k in need1:
+        lines.append(f"| {k[0]} | {k[1]:g} | {fmt(need1[k])} | {fmt(need01[k])} |")
     lines += ["", "| family | m | threshold | dt | wall [s] | error vs reference | error vs fixed-50 same dt | mean active |",
               "|---|---|---|---|---|---|---|---|"]
     for r in rows:

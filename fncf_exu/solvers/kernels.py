@@ -1307,13 +1307,14 @@ def _pairs(px, py, nq, q_level):
 @njit(cache=True)
 def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template, Pf, F_table, t_table, ints, floats,
                        selection, rules, dwell_until, modal_loads, omega, mgf, lay_f, group_f, pxf, pyf, rotf,
-                       bound_f, rec_f, J_T, G_full, A_T, i0, i1, proj_f, events, counters):
+                       bound_f, rec_f, J_T, G_full, A_T, GA_full, i0, i1, proj_f, events, counters):
     """:func:`integrate` with the variable basis deciding and applying its active-set changes here (SPEC §4;
     the rules of :class:`fncf_exu.solvers.basis.VariableBasis`, frame reuse only).
 
     A change carries the state like :func:`fncf_exu.system.main_system._change_active_set` (dropped modes leave
     exactly zero, started ones start at the rule's restart values with γ = δ ρ consistent) and the inverses by
-    :func:`set_inverse` from the full-set templates J_T, A_T. ``rules`` = [dwell periods, dwell time];
+    :func:`set_inverse` from the full-set templates J_T, A_T (G_full, GA_full: their inverses for the seed rule's
+    all-modes steps, or 0 × 0). ``rules`` = [dwell periods, dwell time];
     ``lay_f`` = (δ (m), γ (m, r), mode rows (m, r), ρ, frame) of the basis body in full numbering; ``rec_f`` as
     ``rec`` of :func:`integrate` with the recorded full coordinates and rows in place of their positions;
     ``proj_f`` = (frame angle, F', F'', flags, Pc and split for no projection); ``events`` (cap, 5): (t, mode,
@@ -1471,7 +1472,7 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
         counters[3 if how == 1 else 4] += 1
         jinv_template = True
         if project:
-            Ainv = set_inverse(Ainv, S_old, S, A_T, np.zeros((0, 0)), True)[0]
+            Ainv = set_inverse(Ainv, S_old, S, A_T, GA_full, True)[0]
             Pc, split = _set_projection(Ainv, A_T, S, nq, rot, n_fn)
         qpx, qpy = _pairs(px, py, nq, True)
         cpx, cpy = _pairs(px, py, nq, False)

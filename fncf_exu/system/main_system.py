@@ -1116,8 +1116,11 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         templated = solver.is_template_inverse(problem, h)
         J_T = solver._template(problem, h, times[i], q, lam, solver.beta_prime(h))[0]
         G_full = solver.full_template_inverse(problem, h) if selection[0] == 2 else np.zeros((0, 0))
+        GA_full = np.zeros((0, 0))
         if project:
             A_T, Ainv, frame_p = solver.projection_set_inverse(problem, times[i], q)
+            if selection[0] == 2:
+                GA_full = solver.projection_set_inverse(full_problem, times[i], None)[1]
             proj_f = (frame_p, tables.rates, tables.accelerations, np.array([1, ga.projectionRefinementSweeps,
                       bool(ga.projectMultipliers)], dtype=np.int64), np.zeros((1, 0)),
                       kernels.split_columns(np.zeros((1, 0)), 1))
@@ -1138,7 +1141,7 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
                 q, v, a, acc, lam, mask, Jinv, Ainv, templated, Pf, tables.values, times, ints, floats, selection,
                 rules, dwell, tables.modal_loads, body.omega, body.mass_gamma_frame, lay_f,
                 full_problem.group, pxf, pyf, rotf, bound_f, rec_f, J_T,
-                G_full, A_T, i, stop, proj_f, events, counters)
+                G_full, A_T, GA_full, i, stop, proj_f, events, counters)
         new_active = np.flatnonzero(mask)
         if not np.array_equal(new_active, problem.active_modes):
             problem = mbs.problem(new_active)
