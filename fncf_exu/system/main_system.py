@@ -966,6 +966,9 @@ def _deflection_bound(mbs, solver, problem, q):
 
 _RULES = {None: 0, "predictive": 1, "seed": 2}
 CONVERGED_CONSTRAINTS = 0.1     # Newton also iterates until |c|∞ ≤ this × newton.constraintTolerance
+# a VariableBasis under frame reuse changes its active set inside the compiled loop (False: back in Python at
+# every change, the earlier path, kept as the cross-check of tests/test_variable_kernel.py)
+IN_KERNEL_SELECTION = True
 
 
 def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start, start,
@@ -992,8 +995,7 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
     m = result.delta.shape[1]
     tables.modal_loads = (np.ascontiguousarray(tables.values @ problem.modal_patterns) if rule == 1
                           else np.zeros((1, m)))
-    in_kernel = (rule > 0 and problem._rot[0] >= 0 and isinstance(basis, VariableBasis)
-                 and getattr(solver, "in_kernel_selection", True))
+    in_kernel = rule > 0 and problem._rot[0] >= 0 and isinstance(basis, VariableBasis) and IN_KERNEL_SELECTION
     try:
         if in_kernel:       # the set changes inside the compiled loop: no return to Python per change
             if progress is None and not checkpoints.every_steps:
