@@ -161,6 +161,30 @@ class VariableBasis:
         is_active[active[~keep]] = False
         return np.flatnonzero(is_active)
 
+    def select_initial(self, state, problem):
+        """The active set for the first step, judged on the initial state like any converged step (a static start
+        has a deflection and a load to judge; the modes it does not need never enter the first iteration
+        matrix). A start without flexible energy keeps every mode, as before."""
+        lay, body = problem.lay, problem.body
+        active = problem.active_modes
+        delta, delta_dot = state.q[lay.delta], state.v[lay.delta]
+        modal = 0.5 * delta_dot ** 2 + 0.5 * (body.omega[active] * delta) ** 2
+        total = float(modal.sum())
+        if not total > 0.0:
+            return active
+        energy = modal if self.measure == "modal" else problem.coordinate_energy(state.q, state.v)
+        threshold = max(self.threshold_abs, self.threshold_rel * total)
+        if self.reactivation == "seed":
+            keep = energy >= threshold
+        else:
+            f = problem.modal_load(state.t, state)
+            f_next = problem.modal_load(state.t + self.step_size, state)
+            predicted = 0.5 * np.maximum(f ** 2, f_next ** 2) / body.omega2
+            threshold = threshold / self.hysteresis
+            keep = (energy >= threshold) | (predicted[active] >= threshold)
+        self._drop(state.t, active[~keep], modal[~keep], energy[~keep], threshold)
+        return active if keep.all() else active[keep]
+
     def _drop(self, t, modes, modal, energy, threshold):
         for k, e_modal, e in zip(modes, modal, energy):
             self.events.append((t, int(k), float(e_modal), float(e), float(threshold)))

@@ -765,25 +765,30 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
 
 
 @njit(cache=True)
-def predicted_energy(q, a, rho_pos, frame_pos, mass_gamma_frame, modal_loads, i, omega, z, f, predicted):
+def predicted_energy(q, a, rho_pos, frame_pos, inertia_t, modal_loads, i, omega, z, f, predicted):
     """The predictive rule's ½ max(f_k², f_k,next²)/ω_k² for every mode, f_k = φ_kᵀ f̄ (the table ``modal_loads``
-    at steps i and i + 1) − ρᵀ M_γk,frame q̈_frame, in place (f: f_k at step i). z: work (r · frame size):
-    ρ ⊗ q̈_frame once, then one short contiguous dot per mode."""
+    at steps i and i + 1) − ρᵀ M_γk,frame q̈_frame, in place (f: f_k at step i). ``inertia_t`` (r · frame size, m):
+    M_γ,frame regrouped so that the frame's inertia is a few contiguous axpys over the modes; z: work
+    (r · frame size), ρ ⊗ q̈_frame."""
     r, nf = rho_pos.size, frame_pos.size
     for c in range(r):
         rho = q[rho_pos[c]]
         for k in range(nf):
             z[c * nf + k] = rho * a[frame_pos[k]]
-    flat = mass_gamma_frame.reshape(-1)
-    w = r * nf
+    m = omega.size
+    f[:] = 0.0
+    for j in range(r * nf):
+        zj = z[j]
+        row = inertia_t[j]
+        for mode in range(m):
+            f[mode] += row[mode] * zj
     nxt = min(i + 1, modal_loads.shape[0] - 1)      # the coming step's load is known: wake before it acts
-    for mode in range(omega.size):
-        inertial = 0.0
-        base = mode * w
-        for j in range(w):
-            inertial += flat[base + j] * z[j]
-        fk = modal_loads[i, mode] - inertial
-        fn = modal_loads[nxt, mode] - inertial
+    now = modal_loads[i]
+    then = modal_loads[nxt]
+    for mode in range(m):
+        inertial = f[mode]
+        fk = now[mode] - inertial
+        fn = then[mode] - inertial
         f[mode] = fk
         predicted[mode] = 0.5 * max(fk * fk, fn * fn) / (omega[mode] * omega[mode])
 
@@ -802,7 +807,8 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound Σ|δ_k| max|φ_k|
     of a body exceeds its limit (TOO_LARGE) stops the run, step i not kept.
     basis = (active modes, δ positions, ρ positions, frame positions, ω, dwell_until, external modal loads
-    φ_kᵀ f̄ per step (n_steps, m), M_γ,frame) of the body whose basis may change; bound = (δ positions, max|φ|/limit, body);
+    φ_kᵀ f̄ per step (n_steps, m), M_γ,frame as (r · frame size, m), see :func:`predicted_energy`) of the body
+    whose basis may change; bound = (δ positions, max|φ|/limit, body);
     rec = (δ, δ̇, active, residual, energy, q positions, q record, v record, λ positions, λ record).
     projection = (Pc = [[M, C_qᵀ], [C_q, 0]]⁻¹[:, nq:], its frame angle, F' table, F'' table, q pairs, λ pairs,
     [project, sweeps, project λ]): after each converged step q̇ and (q̈, λ) are projected onto the velocity and

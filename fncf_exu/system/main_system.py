@@ -549,8 +549,7 @@ class Problem:
             return (e, e, e, e, np.zeros(0), np.zeros(0), np.zeros((1, 0)), np.zeros((0, 0)))
         lay, body = self.lay, self.body
         return (np.ascontiguousarray(self.active_modes, dtype=i64), lay.delta.astype(i64), lay.rho.astype(i64),
-                np.concatenate([lay.t, lay.rho]).astype(i64), body.omega, dwell, modal_loads,
-                np.ascontiguousarray(body.mass_gamma_frame))
+                np.concatenate([lay.t, lay.rho]).astype(i64), body.omega, dwell, modal_loads, _inertia_t(body))
 
     def bound_data(self, limits):
         """The ``bound`` tuple of :func:`fncf_exu.solvers.kernels.integrate`: every FNCF body's δ positions
@@ -576,6 +575,11 @@ class Problem:
             return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0, dtype=np.int64)
         return (np.concatenate(pos).astype(np.int64), np.concatenate(w),
                 np.concatenate(owner).astype(np.int64))
+
+
+def _inertia_t(body):
+    """M_γ,frame (m·r, frame) as (r · frame, m): the layout of kernels.predicted_energy."""
+    return np.ascontiguousarray(body.mass_gamma_frame.reshape(body.m, -1).T)
 
 
 def _shifted(lay, start):
@@ -815,6 +819,10 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
         q0, v0 = problem.initial_coordinates(t0)
         _check_initial_state(mbs, problem, t0, q0)
         state = solver.initial_state(problem, t0, q0, v0)
+        if hasattr(basis, "select_initial"):
+            active = basis.select_initial(state, problem)
+            if active is not problem.active_modes:
+                problem, state = _change_active_set(mbs, problem, state, active, basis)
     else:
         start, problem, state = checkpoints.restore(resume, result, basis, t0)
     if solver.engine == "numba":
@@ -1141,7 +1149,7 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         (status, i_ret, iterations, norms, q, v, a, acc, lam, mask, Jinv, Ainv, templated, events) = \
             kernels.integrate_variable(
                 q, v, a, acc, lam, mask, Jinv, Ainv, templated, Pf, tables.values, times, ints, floats, selection,
-                rules, dwell, tables.modal_loads, body.omega, body.mass_gamma_frame, lay_f,
+                rules, dwell, tables.modal_loads, body.omega, _inertia_t(body), lay_f,
                 full_problem.group, pxf, pyf, rotf, bound_f, rec_f, J_T,
                 G_full, A_T, GA_full, i, stop, proj_f, events, counters)
         new_active = np.flatnonzero(mask)
