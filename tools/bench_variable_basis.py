@@ -182,9 +182,19 @@ def drum_part(args, n_spheres, log):
     m_best = best_fixed(case, vs50, err_var, errors)
     m_mean = max(1, int(round(variable["mean_active"])))
     errors.setdefault(m_mean, vs50(case.run(m_mean)))
+    coarse = {}
+    for thr in args.drum_thresholds:          # a coarser threshold that still keeps 1 %: the fair speed
+        if thr != DEFAULT_THRESHOLD_REL:
+            r = case.run(50, default_basis(threshold_rel=thr))
+            coarse[thr] = {"error_vs_fixed50": vs50(r), "mean_active": r["mean_active"]}
     runs = {"variable": (50, default_basis), "fixed 50": (50, None), f"fixed {m_mean} (m′)": (m_mean, None)}
     if m_best is not None and m_best != m_mean:
         runs[f"fixed {m_best} (best)"] = (m_best, None)
+    for thr in coarse:
+        runs[f"variable {thr:g}"] = (50, lambda thr=thr: default_basis(threshold_rel=thr))
+    m_1pc = best_fixed(case, vs50, 0.01, errors)
+    if m_1pc is not None and m_1pc not in (m_mean, m_best):
+        runs[f"fixed {m_1pc} (1 %)"] = (m_1pc, None)
     log(f"rotor-drum {n_spheres} spheres: variable {variable['mean_active']:.2f} modes, error {err_var:.3e} vs "
         f"fixed 50; best fixed {m_best}; contacts in {100 * float(np.mean(history.n_contacts > 0)):.0f} % of steps")
     medians, ratios, walls = alternate(case, runs, args.repeats, log)
@@ -195,7 +205,8 @@ def drum_part(args, n_spheres, log):
             "reactivations": variable["info"]["reactivations"], "set_changes": variable["info"].get("set_changes"),
             "fixed_errors_vs_fixed50": {int(k): v for k, v in sorted(errors.items())}, "best_fixed": m_best,
             "m_mean": m_mean, "wall_median_s": medians, "ratio_to_variable_median": ratios, "walls": walls,
-            "best_fixed_key": best_key}
+            "best_fixed_key": best_key, "coarser_thresholds": {f"{k:g}": v for k, v in coarse.items()},
+            "fewest_fixed_at_1pc": m_1pc}
 
 
 def main(argv=None):
@@ -209,7 +220,9 @@ def main(argv=None):
     p.add_argument("--drum-t-end", type=float, default=0.5)
     p.add_argument("--spheres", type=int, nargs="*", default=None,
                    help="rotor-drum sphere counts (default 72 and 8; --quick: 72; none: skip)")
+    p.add_argument("--drum-thresholds", type=float, nargs="*", default=[DEFAULT_THRESHOLD_REL, 1e-2])
     p.add_argument("--no-sweep", action="store_true")
+    p.add_argument("--no-cyclic", action="store_true", help="only the rotor-drum part (no cyclic, no sweep)")
     p.add_argument("--reference-dir", default="out/reference")
     add_output_options(p, "bench_variable_basis")
     args = p.parse_args(argv)
@@ -218,6 +231,13 @@ def main(argv=None):
         args.spheres = [72] if args.quick else [72, 8]
     args.repeats = max(3, args.repeats) if not args.quick else max(1, min(args.repeats, 3))
     log = lambda s: print(s, file=sys.stderr, flush=True)
+    if args.no_cyclic:
+        drums = [drum_part(args, n, log) for n in args.spheres]
+        (out / "variable_basis_drum.json").write_text(json.dumps(drums, indent=1))
+        text = "\n".join(_drum_lines(d) for d in drums)
+        (out / "variable_basis_drum.md").write_text(text)
+        print(text)
+        return {"drum": drums}
     cyclic, case, reference, fixed50 = cyclic_part(args, log)
     rows = [] if args.no_sweep else sweep_part(args, case, reference, fixed50, log)
     drums = [drum_part(args, n, log) for n in args.spheres]
@@ -254,6 +274,26 @@ def _speed_lines(d, label_err):
     return lines
 
 
+def _drum_lines(d):
+    lines = [f"**{d['scenario']}**, dt = {d['dt']:g} s, t_end = {d['t_end']:g} s, ζ = {d['damping_ratio']:g}, "
+             f"rotor contacts in {100 * d['contact_fraction']:.0f} % of the steps; errors against the fixed 50 "
+             f"modes at the same dt:"]
+    lines += _speed_lines(d, "variable_error_vs_fixed50")
+    for thr, c in d.get("coarser_thresholds", {}).items():
+        key = f"variable {float(thr):g}"
+        lines.append(f"- variable at threshold_rel {thr}: {c['mean_active']:.2f} modes, error "
+                     f"{c['error_vs_fixed50']:.3e}, {d['wall_median_s'][key]:.3f} s: "
+                     f"{d['wall_median_s']['fixed 50'] / d['wall_median_s'][key]:.2f}× faster than fixed 50.")
+    if d.get("fewest_fixed_at_1pc") is not None:
+        m = d["fewest_fixed_at_1pc"]
+        key = next(k for k in d["wall_median_s"] if k.startswith(f"fixed {m} "))
+        lines.append(f"- fewest lowest modes within 1 % of fixed 50: {m} ({d['fixed_errors_vs_fixed50'][m]:.2e}), "
+                     f"{d['wall_median_s'][key]:.3f} s.")
+    lines += ["", "fixed lowest-mode bases, error against fixed 50: " +
+              ", ".join(f"{m}: {e:.2e}" for m, e in d["fixed_errors_vs_fixed50"].items()), ""]
+    return "\n".join(lines)
+
+
 def _markdown(data, args):
     c = data["cyclic"]
     lines = [f"rotor-cyclic, 50 modes, compact form, dt = {c['dt']:g} s, t_end = {c['t_end']:g} s, ζ = "
@@ -266,13 +306,7 @@ def _markdown(data, args):
     lines += _speed_lines(c, "variable_error_vs_reference")
     lines += ["", "fixed lowest-mode bases, error against the reference: " +
               ", ".join(f"{m}: {e:.2e}" for m, e in c["fixed_errors_vs_reference"].items()), ""]
-    for d in data["drum"]:
-        lines += [f"**{d['scenario']}**, dt = {d['dt']:g} s, t_end = {d['t_end']:g} s, ζ = {d['damping_ratio']:g}, "
-                  f"rotor contacts in {100 * d['contact_fraction']:.0f} % of the steps; errors against the fixed 50 "
-                  f"modes at the same dt:"]
-        lines += _speed_lines(d, "variable_error_vs_fixed50")
-        lines += ["", "fixed lowest-mode bases, error against fixed 50: " +
-                  ", ".join(f"{m}: {e:.2e}" for m, e in d["fixed_errors_vs_fixed50"].items()), ""]
+    lines += [_drum_lines(d) for d in data["drum"]]
     if data["sweep"]:
         lines += ["| rule | energy | threshold_rel | error vs reference | error vs fixed 50 | mean active | wall [s] | "
                   "speed-up vs fixed 50 | reactivations | discarded [J] | bound [J] |",

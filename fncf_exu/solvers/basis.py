@@ -2,7 +2,8 @@
 
 A basis looks at the converged state of a step and returns the active set for the next one.
 :class:`FixedBasis` keeps every mode. :class:`VariableBasis` drops modes whose energy falls below
-``max(threshold_abs, threshold_rel · E_flex)`` and brings them back by one of two rules:
+``max(threshold_abs, threshold_rel · E_flex)`` (a mode with no energy and no load is never kept, so a system at
+rest, E_flex = 0, keeps no mode beyond the first step) and brings them back by one of two rules:
 
 ``seed``
     the seed's rule, exactly: when the total flexible energy rises, every mode is active for one
@@ -134,7 +135,7 @@ class VariableBasis:
                     self.reactivations += 1
                     return np.arange(self.n_modes)
                 return active
-            keep = energy >= threshold
+            keep = (energy >= threshold) & (energy > 0)     # no energy keeps no mode, also at threshold 0
             self._drop(t, active[~keep], modal[~keep], energy[~keep], threshold)
             return active if keep.all() else active[keep]
 
@@ -144,7 +145,8 @@ class VariableBasis:
         f_next = problem.modal_load(t + self.step_size, state) if step + 1 < result.t.size else f
         predicted = 0.5 * np.maximum(f ** 2, f_next ** 2) / body.omega2
         drop = threshold / self.hysteresis
-        keep = (energy >= drop) | (predicted[active] >= drop) | (t < self._dwell_until[active])
+        p = predicted[active]
+        keep = ((energy >= drop) & (energy > 0)) | ((p >= drop) & (p > 0)) | (t < self._dwell_until[active])
         is_active = np.zeros(self.n_modes, dtype=bool)
         is_active[active] = True
         wake = np.flatnonzero((predicted > threshold) & ~is_active)
@@ -164,24 +166,25 @@ class VariableBasis:
     def select_initial(self, state, problem):
         """The active set for the first step, judged on the initial state like any converged step (a static start
         has a deflection and a load to judge; the modes it does not need never enter the first iteration
-        matrix). A start without flexible energy keeps every mode, as before."""
+        matrix). A start at rest keeps every mode for the first step, as before (with threshold_rel only)."""
         lay, body = problem.lay, problem.body
         active = problem.active_modes
         delta, delta_dot = state.q[lay.delta], state.v[lay.delta]
         modal = 0.5 * delta_dot ** 2 + 0.5 * (body.omega[active] * delta) ** 2
         total = float(modal.sum())
-        if not total > 0.0:
-            return active
+        if not total > 0.0 and self.threshold_abs == 0.0:
+            return active            # at rest: every mode for the first step, as before
         energy = modal if self.measure == "modal" else problem.coordinate_energy(state.q, state.v)
         threshold = max(self.threshold_abs, self.threshold_rel * total)
         if self.reactivation == "seed":
-            keep = energy >= threshold
+            keep = (energy >= threshold) & (energy > 0)
         else:
             f = problem.modal_load(state.t, state)
             f_next = problem.modal_load(state.t + self.step_size, state)
             predicted = 0.5 * np.maximum(f ** 2, f_next ** 2) / body.omega2
             threshold = threshold / self.hysteresis
-            keep = (energy >= threshold) | (predicted[active] >= threshold)
+            p = predicted[active]
+            keep = ((energy >= threshold) & (energy > 0)) | ((p >= threshold) & (p > 0))
         self._drop(state.t, active[~keep], modal[~keep], energy[~keep], threshold)
         return active if keep.all() else active[keep]
 

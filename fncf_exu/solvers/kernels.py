@@ -920,7 +920,8 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
                 return SELECT, i, iterations, norms, previous_total
             if not rising:
                 for k in range(ma):
-                    if rec_energy[i, active[k]] < thr:
+                    e = rec_energy[i, active[k]]
+                    if e < thr or e <= 0.0:          # no energy keeps no mode (also when the threshold is 0)
                         return SELECT, i, iterations, norms, previous_total
             continue
         # predictive: quasi-static modal load energy of every mode (:func:`predicted_energy`)
@@ -928,7 +929,9 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         drop = thr / hysteresis
         for k in range(ma):
             mode = active[k]
-            if rec_energy[i, mode] < drop and p_work[mode] < drop and dwell_until[mode] <= t_table[i]:
+            e = rec_energy[i, mode]
+            p = p_work[mode]
+            if (e < drop or e <= 0.0) and (p < drop or p <= 0.0) and dwell_until[mode] <= t_table[i]:
                 return SELECT, i, iterations, norms, previous_total
         for mode in range(m):
             if p_work[mode] > thr and not rec_active[i, mode]:
@@ -1412,7 +1415,7 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
             else:
                 for k in range(ma):
                     e = rec_energy[s_i, active[k]]
-                    if not e >= thr:
+                    if not (e >= thr and e > 0.0):
                         new_mask[active[k]] = False
                         ev = events[counters[0]]
                         ev[0], ev[1], ev[2], ev[3], ev[4] = t, active[k], e, e, thr
@@ -1424,7 +1427,8 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
             for k in range(ma):
                 mode = active[k]
                 e = rec_energy[s_i, mode]
-                if not (e >= drop or predicted[mode] >= drop or t < dwell_until[mode]):
+                p = predicted[mode]
+                if not ((e >= drop and e > 0.0) or (p >= drop and p > 0.0) or t < dwell_until[mode]):
                     new_mask[mode] = False
                     ev = events[counters[0]]
                     ev[0], ev[1], ev[2], ev[3], ev[4] = t, mode, e, e, drop
