@@ -18,6 +18,7 @@ DONE, SELECT = 10, 11
 # stale matrix already at this contraction, below newton.modifiedNewtonContractivity (7.6 → 5.5 iterations per
 # step on pendulum-flexible)
 STALE_REFRESH_CONTRACTION = 0.1
+STALE_REMAINING = 1e-3
 
 
 @njit(cache=True)
@@ -743,9 +744,10 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             return NOT_FINITE, it, norms
         # increments and constraints (small increments alone let c drift); a stale matrix without frame reuse
         # must show its contraction once (a second iteration) before one increment counts as convergence
-        if err <= 1.0 and gmax <= ctol and (it > 1 or fresh or rot_c >= 0):
-            return CONVERGED, it, norms
         contraction = err / err_prev
+        if err <= 1.0 and gmax <= ctol and (it > 1 or fresh or rot_c >= 0) and (
+                fresh or rot_c >= 0 or contraction * err <= STALE_REMAINING):
+            return CONVERGED, it, norms
         err_prev = err
         if (contraction > contractivity or (rot_c < 0 and contraction > STALE_REFRESH_CONTRACTION)) and not fresh:
             if rot_c >= 0:
