@@ -76,16 +76,11 @@ def test_rigid_double_pendulum_matches_minimal_coordinates():
     assert np.ptp(E) <= 1e-4 * swing
 
 
-@pytest.mark.parametrize("project", [
-    False,
-    pytest.param(True, marks=pytest.mark.xfail(strict=True, reason=(
-        "OPEN: with the velocity and acceleration projection (SPEC §10) a free rigid body in natural coordinates "
-        "picks up a phase error: 5.7e-6 relative RMS over 0.5 s at 7 rad/s, h 1e-4, rho 1 (1.1e-7 without). "
-        "Cause: the modified Newton, not the projection (exact Newton with it: 8.3e-8, |dω/ω| 4e-15). Without "
-        "frame reuse the iteration matrix goes stale as C_q = 2ρᵀ turns; each accepted step keeps up to "
-        "contractivity × tolerance of position error and the velocity gets γ/(βh) = 2e4 times that. A stale "
-        "matrix must now show its contraction in a second iteration (2.7e-5 before); contractivity 0.03 gives 4.6e-8")))])
+@pytest.mark.parametrize("project", [False, True])
 def test_initial_angular_velocity_of_a_rigid_body_is_a_free_spin(project):
+    """A free rigid body in natural coordinates spins at its initial rate. With the projection (SPEC §10) this needs
+    the stale modified-Newton matrix (no frame reuse) to converge until its estimated remaining error is 1e-3 of
+    the tolerance (kernels.STALE_REMAINING): the velocity gets γ/(βh) = 2e4 times any position error left."""
     mbs = fs.MainSystem()
     w = 7.0
     body = mbs.AddObject(fs.ObjectRigidBody2D(physicsMass=2.0, physicsInertia=0.3, initialAngularVelocity=w))

@@ -18,6 +18,9 @@ DONE, SELECT = 10, 11
 # stale matrix already at this contraction, below newton.modifiedNewtonContractivity (7.6 → 5.5 iterations per
 # step on pendulum-flexible)
 STALE_REFRESH_CONTRACTION = 0.1
+# a stale matrix without frame reuse converges linearly: stop only when the estimated remaining error, contraction
+# × last increment, is this fraction of the tolerance (the velocity gets γ/(βh) times it; a free rigid spin with
+# the projection: phase error 1.4e-6 → 4.1e-7; +5.5 % / +12 % Newton iterations on pendulum / slider-crank-flexible)
 STALE_REMAINING = 1e-3
 
 
