@@ -747,7 +747,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             return NOT_FINITE, it, norms
         # increments and constraints (small increments alone let c drift); a stale matrix without frame reuse
         # must show its contraction once (a second iteration) before one increment counts as convergence
-        contraction = err / err_prev
+        contraction = err / err_prev if err_prev > 0.0 else 0.0     # err_prev 0: nothing moved
         if err <= 1.0 and gmax <= ctol and (it > 1 or fresh or rot_c >= 0) and (
                 fresh or rot_c >= 0 or contraction * err <= STALE_REMAINING):
             return CONVERGED, it, norms
