@@ -21,21 +21,23 @@ STALE_REFRESH_CONTRACTION = 0.1
 
 
 @njit(cache=True)
-def _residual(q, v, a, lam, F, active_fns, P, beta_p, out, res, c):
-    """out[:nq] = −(M a + D v + K q + C_qᵀ λ − Q), out[nq:] = −β' c(q); ``res``, ``c``: work arrays."""
+def _residual(q, v, a, lam, F, active_fns, P, beta_p, out, res, c, lin):
+    """out[:nq] = −(M a + D v + K q + C_qᵀ λ − Q), out[nq:] = −β' c(q); ``res``, ``c``: work arrays; ``lin``:
+    the loads linear in q summed over the functions at this step (:func:`_linear_loads`)."""
     (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
-     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
+    lu_row, lu_j = P[25], P[26]
     nq = q.size
     nc = lam.size
-    res[:] = M @ a
+    np.dot(M, a, res)          # into the work array: no temporary per iteration
     for t in range(k_r.size):
         res[k_r[t]] += k_v[t] * q[k_c[t]]
     for t in range(d_r.size):
         res[d_r[t]] += d_v[t] * v[d_c[t]]
+    for u in range(lu_row.size):
+        res[lu_row[u]] -= lin[u] * q[lu_j[u]]
     for f in active_fns:
         value = F[f]
-        for t in range(ql_ptr[f], ql_ptr[f + 1]):
-            res[ql_row[t]] -= ql_coef[t] * value * q[ql_j[t]]
         for t in range(qc_ptr[f], qc_ptr[f + 1]):
             res[qc_row[t]] -= qc_coef[t] * value
     c[:] = 0.0
@@ -58,12 +60,30 @@ def _residual(q, v, a, lam, F, active_fns, P, beta_p, out, res, c):
 
 
 @njit(cache=True)
+def _linear_loads(F, active_fns, P, lin):
+    """lin[u] = Σ_f F_f coef over the terms of entry u (P[27]) of the loads linear in q."""
+    ql_coef, ql_ptr, term_entry = P[20], P[21], P[27]
+    lin[:] = 0.0
+    for f in active_fns:
+        value = F[f]
+        for t in range(ql_ptr[f], ql_ptr[f + 1]):
+            lin[term_entry[t]] += ql_coef[t] * value
+
+
+@njit(cache=True)
 def constraint_max(q, F, P, nc):
     """max |c(q)|."""
+    return _constraint_max(q, F, P, np.empty(nc))
+
+
+@njit(cache=True)
+def _constraint_max(q, F, P, c):
+    """max |c(q)|; ``c``: work array (nc)."""
+    nc = c.size
     cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
     cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
     cc_row, cc_coef, cc_fn = P[15], P[16], P[17]
-    c = np.zeros(nc)
+    c[:] = 0.0
     for t in range(cq_row.size):
         c[cq_row[t]] += cq_coef[t] * q[cq_j[t]] * q[cq_k[t]]
     for t in range(cl_row.size):
@@ -80,7 +100,7 @@ def constraint_max(q, F, P, nc):
 def iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J):
     """J = [[M + (K + H(λ) − ∂Q/∂q + γ' D)/β', C_qᵀ], [C_q, 0]] at (q, λ), in place."""
     (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
-     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
     nq = q.size
     J[:, :] = 0.0
     J[:nq, :nq] = M
@@ -586,8 +606,13 @@ def _rotate(x, px, py, phi):
 @njit(cache=True)
 def active_functions(F):
     """Columns whose value is non-zero at this step (most DEM patterns are idle at any step)."""
+    return _active_functions(F, np.empty(F.size, dtype=np.int64))
+
+
+@njit(cache=True)
+def _active_functions(F, idx):
+    """:func:`active_functions` into ``idx`` (work, F.size): a view of it."""
     n = 0
-    idx = np.empty(F.size, dtype=np.int64)
     for f in range(F.size):
         if F[f] != 0.0:
             idx[n] = f
@@ -596,10 +621,11 @@ def active_functions(F):
 
 
 @njit(cache=True)
-def work_arrays(nq, nc):
+def work_arrays(nq, nc, n_lin):
+    """Work arrays of :func:`newton_step`; ``n_lin``: entries of the loads linear in q (P[25].size)."""
     n = nq + nc
     return (np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4),
-            np.empty((nq, nq)), np.zeros(1))
+            np.empty((nq, nq)), np.zeros(1), np.empty(n_lin))
 
 
 @njit(cache=True)
@@ -690,15 +716,16 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
     the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
-    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms, A0⁻¹, its state) of
-    :func:`work_arrays`, reused across steps.
+    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms, A0⁻¹, its state, the
+    linear loads' entries) of :func:`work_arrays`, reused across steps.
     """
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
     rtol, atol, contractivity, gamma_p, ctol = floats[6], floats[7], floats[8], floats[9], floats[10]
     nq = a.size
     n = nq + lam.size
-    rhs, q, v, dx, res, c, norms, A0inv, a0_state = work
+    rhs, q, v, dx, res, c, norms, A0inv, a0_state, lin = work
+    _linear_loads(F, active_fns, P, lin)     # once per step
     err_prev = np.inf
     norms[:] = 0.0
     for it in range(1, max_iter + 1):
@@ -706,7 +733,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             acc = acc_base[i] + c_acc * a[i]
             q[i] = q_base[i] + h * h * bt * acc
             v[i] = v_base[i] + h * gm * acc
-        _residual(q, v, a, lam, F, active_fns, P, beta_p, rhs, res, c)
+        _residual(q, v, a, lam, F, active_fns, P, beta_p, rhs, res, c, lin)
         rmax = 0.0
         for i in range(n):
             if not np.isfinite(rhs[i]):
@@ -811,7 +838,9 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     iterations = 0
     refreshes = 0.0
     norms = np.zeros(4)
-    work = work_arrays(nq, nc)
+    work = work_arrays(nq, nc, P[25].size)
+    fn_work = np.empty(F_table.shape[1], dtype=np.int64)
+    c_work = np.empty(nc)
     g_work = np.empty(nc)
     d_work = np.empty(nq + nc)
     d2_work = np.empty(nq + nc)
@@ -835,7 +864,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         lam_new[:] = lam
         F = F_table[i]
         status, its, norms = newton_step(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
-                                         step_ints, step_floats, active_functions(F), work)
+                                         step_ints, step_floats, _active_functions(F, fn_work), work)
         iterations += its
         refreshes += norms[3]
         norms[3] = refreshes
@@ -858,7 +887,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
                 _project_level(v if level == 0 else a, lam, level, q, v, a, F, F1_table[i], F2_table[i], P, split,
                                frame_p_arr[0], ints[0], ints[1], qpx, qpy, cpx, cpy, sweeps, with_lam, acc, c_acc,
                                g_work, d_work)
-        rec_residual[i] = constraint_max(q, F, P, nc)
+        rec_residual[i] = _constraint_max(q, F, P, c_work)
         if not rec_residual[i] <= selection[5]:
             norms[1] = rec_residual[i]
             return CONSTRAINTS_VIOLATED, i, iterations, norms, previous_total
@@ -937,7 +966,7 @@ def warm_up():
     f64, i64 = np.zeros(0), np.zeros(0, dtype=np.int64)
     one_i, one_f = np.zeros(1, dtype=np.int64), np.ones(1)
     P = (np.eye(1), one_i, one_i, one_f, i64, i64, f64, i64, i64, i64, f64, i64, i64, f64, i64, i64, f64, i64,
-         i64, i64, f64, np.zeros(2, dtype=np.int64), i64, f64, np.zeros(2, dtype=np.int64))
+         i64, i64, f64, np.zeros(2, dtype=np.int64), i64, f64, np.zeros(2, dtype=np.int64), i64, i64, i64)
     n = 2
     x = [np.zeros(1) for _ in range(5)]
     ints = np.array([-1, -1, 2, 1], dtype=np.int64)
@@ -954,5 +983,5 @@ def warm_up():
               basis, bound, rec, 0, 1, projection)
     newton_step(np.zeros(1), np.zeros(0), np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), P, np.eye(1),
                 np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:11], active_functions(np.ones(1)),
-                work_arrays(1, 0))
+                work_arrays(1, 0, 0))
     constraint_max(np.zeros(1), np.ones(1), P, 0)

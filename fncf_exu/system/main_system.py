@@ -9,6 +9,7 @@
 >>> settings.timeIntegration.stepSize
 0.0001
 """
+import functools
 import sys
 import time
 from collections import OrderedDict
@@ -379,6 +380,16 @@ class MainSystem:
         return self.sensor_data[sensor]
 
 
+def _load_union(ql, nq):
+    """(rows, columns, term → entry) of the distinct (row, column) entries of the loads linear in q: the
+    kernel sums the active functions' coefficients once per step, not once per Newton iteration (the rotor's
+    nodal patterns share one pattern: 4× fewer terms per iteration)."""
+    keys = np.asarray(ql["row"], dtype=np.int64) * max(nq, 1) + np.asarray(ql["j"], dtype=np.int64)
+    entries, term_entry = np.unique(keys, return_inverse=True)
+    return ((entries // max(nq, 1)).astype(np.int64), (entries % max(nq, 1)).astype(np.int64),
+            np.ascontiguousarray(term_entry.ravel(), dtype=np.int64))
+
+
 class Problem:
     """The system's equations on one active set of its basis body, in the integrator's protocol."""
 
@@ -487,7 +498,7 @@ class Problem:
                 c(self.mass), *(c(x) for x in A.k_coo), *(c(x) for x in A.d_coo),
                 c(cq["row"]), c(cq["j"]), c(cq["k"]), c(cq["coef"]), c(cl["row"]), c(cl["j"]), c(cl["coef"]),
                 c(cl["fn"]), c(cc["row"]), c(cc["coef"]), c(cc["fn"]), c(ql["row"]), c(ql["j"]), c(ql["coef"]),
-                A.q_lin_ptr, c(qc["row"]), c(qc["coef"]), A.q_const_ptr)
+                A.q_lin_ptr, c(qc["row"]), c(qc["coef"]), A.q_const_ptr, *_load_union(ql, self.nq))
         return kd
 
     def initial_coordinates(self, t=None):
@@ -1065,16 +1076,25 @@ def _projection_data(solver, problem, t, q, tables):
                       bool(ga.projectMultipliers)], dtype=np.int64)
     if flags[0] and problem._rot[0] < 0:       # no frame reuse: the full inverse, refined in the kernel
         Pc, frame = solver.projection_inverse(problem, t, q), np.zeros(1)
-        split = kernels.split_columns(np.zeros((1, 0)), 1)
+        split = _no_split()
     elif flags[0]:
         Pc, frame, split = solver.projection_columns(problem, t, q)
     else:
         Pc, frame = np.zeros((problem.nq + problem.nc, problem.nc)), np.zeros(1)
-        split = kernels.split_columns(np.zeros((1, 0)), 1)
-    px, py, nq = problem._px, problem._py, problem.nq
-    qsel, csel = px < nq, px >= nq
-    return (Pc, frame, tables.rates, tables.accelerations, px[qsel], py[qsel], px[csel] - nq, py[csel] - nq, flags,
-            split)
+        split = _no_split()
+    pairs = getattr(problem, "_projection_pairs", None)      # once per active set: 325 calls per variable run
+    if pairs is None:
+        px, py, nq = problem._px, problem._py, problem.nq
+        qsel, csel = px < nq, px >= nq
+        pairs = problem._projection_pairs = (px[qsel], py[qsel], px[csel] - nq, py[csel] - nq)
+    return (Pc, frame, tables.rates, tables.accelerations, *pairs, flags, split)
+
+
+@functools.lru_cache(maxsize=1)
+def _no_split():
+    """The empty split of :func:`fncf_exu.solvers.kernels.split_columns` (read only in the kernel)."""
+    from fncf_exu.solvers import kernels
+    return kernels.split_columns(np.zeros((1, 0)), 1)
 
 
 def _record_data(result, problem):
