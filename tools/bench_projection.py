@@ -72,9 +72,10 @@ def compiled_projection(solver, problem, t1, q, v, a, acc, lam, c_acc, sweeps):
     if problem._rot[0] < 0:
         Ainv = solver.projection_inverse(problem, t1, q).copy()
         A_work = np.empty((nq + nc, nq + nc))
+        pconst = kernels.projection_constants(P, nq, True)
         for level in range(2):
             kernels._project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1, F2, P, Ainv, A_work,
-                                           True, acc, c_acc, g, d, y, 4 + sweeps)
+                                           True, acc, c_acc, g, d, y, 8 + sweeps, pconst, np.empty(2 * nq + nc))
         return
     Pc, frame, split = solver.projection_columns(problem, t1, q)
     px, py = problem._px, problem._py

@@ -18,6 +18,8 @@ DONE, SELECT = 10, 11
 # stale matrix already at this contraction, below newton.modifiedNewtonContractivity (7.6 → 5.5 iterations per
 # step on pendulum-flexible)
 STALE_REFRESH_CONTRACTION = 0.1
+# the refined projection without frame reuse rebuilds its inverse once a sweep contracts less than this
+PROJECTION_REBUILD_CONTRACTION = 0.5
 
 
 @njit(cache=True)
@@ -544,47 +546,67 @@ def _transpose_times(q, mu, F, P, out):
 
 @njit(cache=True)
 def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_lam, acc, c_acc, g, r, y,
-                           max_sweeps, pconst):
+                           max_sweeps, pconst, w):
     """The same projection without frame reuse: iterative refinement on the full residual of
     [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)] with a possibly stale inverse, which converges to the exact
     (mass-orthogonal) projection; a stale inverse that contracts too slowly is rebuilt at q, in place.
-    Returns the number of rebuilds."""
+    ``w``: work (2 nq + nc). Returns the number of rebuilds."""
     M = P[0]
     nq, nc = x.size, g.size
     gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
     if gmax <= 1e-15 * xmax:
         return 0
-    x0 = x.copy()
-    mu = np.zeros(nc)
+    x0, dx, mu = w[:nq], w[nq:2 * nq], w[2 * nq:2 * nq + nc]
+    x0[:] = x
+    mu[:] = 0.0
     rebuilds = 0
     prev = np.inf
+    tol = 1e-14 * (xmax + gmax)
+    last = False
     for sweep in range(max_sweeps):
-        if sweep == 0:                  # x = x0, μ = 0: g is that of the entry
-            r[:nq] = 0.0
+        if sweep == 0:                  # x = x0, μ = 0: g is that of the entry, r[:nq] = 0
+            for i in range(nc):
+                r[nq + i] = -g[i]
+            rmax = gmax
         else:
             _transpose_times(q, mu, F, P, y[:nq])
-            r[:nq] = -(M @ (x - x0)) - y[:nq]
+            for i in range(nq):
+                dx[i] = x[i] - x0[i]
+            np.dot(M, dx, r[:nq])
+            for i in range(nq):
+                r[i] = -r[i] - y[i]
             if g_of == 0:
                 _velocity_rows(q, x, F, F1, P, g)
             else:
                 _acceleration_rows(q, v, x, F, F1, F2, P, g)
-        r[nq:] = -g
-        rmax = 0.0
-        for i in range(nq + nc):
-            rmax = max(rmax, abs(r[i]))
-        if rmax <= 1e-14 * (xmax + gmax):
+            r[nq:] = -g
+            rmax = 0.0
+            for i in range(nq + nc):
+                rmax = max(rmax, abs(r[i]))
+        if rmax <= tol:
             break
-        if sweep > 0 and rmax > 0.5 * prev:
+        if sweep > 0 and rmax > PROJECTION_REBUILD_CONTRACTION * prev:
             if rmax <= 1e-11 * (xmax + gmax):      # stagnates at round-off: converged
                 break
             projection_inverse(q, F, P, pconst, Ainv, A_work)   # stale: rebuild here, go on from the iterate
             rebuilds += 1
+        elif sweep > 0 and rmax * (rmax / prev) <= 0.5 * tol:
+            last = True                 # the measured contraction puts the next residual below tol: no check
         prev = rmax
-        y[:] = Ainv @ r
+        if sweep == 0:                  # only the constraint columns meet a non-zero r
+            for i in range(nq + nc):
+                s = 0.0
+                for j in range(nc):
+                    s += Ainv[i, nq + j] * r[nq + j]
+                y[i] = s
+        else:
+            y[:] = Ainv @ r
         for i in range(nq):
             x[i] += y[i]
         for i in range(nc):
             mu[i] += y[nq + i]
+        if last:
+            break
     if g_of == 1:
         for i in range(nq):
             acc[i] += c_acc * (x[i] - x0[i])
@@ -844,6 +866,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     g_work = np.empty(nc)
     d_work = np.empty(nq + nc)
     d2_work = np.empty(nq + nc)
+    w_work = np.empty(2 * nq + nc)
     A_work = np.empty((nq + nc, nq + nc)) if (project and ints[0] < 0) else np.empty((0, 0))
     pconst = projection_constants(P, nq, project and ints[0] < 0)
     n_load = 0
@@ -881,7 +904,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
             for level in range(2):
                 refreshes += _project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1_table[i],
                                                     F2_table[i], P, Pc, A_work, with_lam, acc, c_acc, g_work,
-                                                    d_work, d2_work, 8 + sweeps, pconst)
+                                                    d_work, d2_work, 8 + sweeps, pconst, w_work)
         elif project and nc > 0:
             for level in range(2):
                 _project_level(v if level == 0 else a, lam, level, q, v, a, F, F1_table[i], F2_table[i], P, split,
