@@ -77,6 +77,9 @@ class LoadBodyNodal(_BodyNodal):
 
     def table(self, times):
         """(N, patterns) magnitudes on a time grid; non-finite entries are reported by the caller."""
+        table = getattr(self.load.magnitude, "table", None)    # a magnitude with an array form
+        if table is not None:
+            return np.asarray(table(np.asarray(times, dtype=float)), dtype=float).reshape(len(times), 1)
         return np.array([[self.load.magnitude(t)] for t in times], dtype=float).reshape(len(times), 1)
 
     def describe(self, j):
@@ -122,7 +125,15 @@ class LoadBodyNodalTable(_BodyNodal):
         return self.forces[self._row(t)].ravel()
 
     def table(self, times):
-        rows = [self._row(t) for t in times]
+        t = np.asarray(times, dtype=float)
+        tol = 1e-9 * np.maximum(1.0, np.abs(t))
+        i = np.searchsorted(self.times, t - tol)
+        found = (i < self.times.size) & (np.abs(self.times[np.minimum(i, self.times.size - 1)] - t) <= tol)
+        first = t <= self.times[0]          # as :meth:`_row`, on the whole grid at once
+        bad = np.flatnonzero(~(first | found))
+        if bad.size:
+            self._row(float(t[bad[0]]))     # raises the same error
+        rows = np.where(first, 0, i)
         return self.forces[rows].reshape(len(times), -1)
 
     def describe(self, j):

@@ -68,6 +68,27 @@ class RampDrive:
             return self.omega_max * ramp * tau ** 4 * (2.5 - 3.0 * tau + tau * tau)
         return 0.5 * self.omega_max * ramp + self.omega_max * (t - self.t_full)
 
+    # on a time array: the same values bitwise (numpy's powers are not libm's: the ramp keeps the scalar
+    # formulas, the constant parts are vectorised)
+    def _table(self, times, scalar, after):
+        t = np.asarray(times, dtype=float)
+        out = np.zeros(t.shape)
+        late = t >= self.t_full
+        out[late] = after(t[late])
+        ramp = (t >= self.t_start) & ~late
+        out[ramp] = [scalar(x) for x in t[ramp].tolist()]
+        return out
+
+    def angles(self, times):
+        ramp = self.t_full - self.t_start
+        return self._table(times, self.angle, lambda t: 0.5 * self.omega_max * ramp + self.omega_max * (t - self.t_full))
+
+    def angular_velocities(self, times):
+        return self._table(times, self.angular_velocity, lambda t: np.full(t.shape, float(self.omega_max)))
+
+    def angular_accelerations(self, times):
+        return self._table(times, self.angular_acceleration, lambda t: np.zeros(t.shape))
+
 
 @dataclass(frozen=True)
 class ConstantSpin:
@@ -86,3 +107,12 @@ class ConstantSpin:
 
     def angular_acceleration(self, t):
         return 0.0
+
+    def angles(self, times):
+        return self.omega * np.asarray(times, dtype=float)
+
+    def angular_velocities(self, times):
+        return np.full(np.shape(times), float(self.omega))
+
+    def angular_accelerations(self, times):
+        return np.zeros(np.shape(times))

@@ -22,6 +22,10 @@ class CyclicForce:
     def __call__(self, t):
         return self.F0 * 0.5 * (1.0 - math.cos(2.0 * math.pi * self.frequency * t + self.phase_index * math.pi / 2))
 
+    def table(self, times):
+        """The same on a time array (np.cos and math.cos agree bitwise here: tests/test_regression_rotor.py)."""
+        return self.F0 * 0.5 * (1.0 - np.cos(2.0 * math.pi * self.frequency * times + self.phase_index * math.pi / 2))
+
 
 def rotor_cyclic_loads(mesh, geometry, F0=10.0, frequency=20.0, outer_fraction=0.25):
     """The four paddle loads of rotor-cyclic (SPEC §1): normal to each paddle, against the rotation,

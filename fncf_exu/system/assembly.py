@@ -22,18 +22,31 @@ from fncf_exu.errors import LoadError, SettingsError
 class TimeFunction:
     """f(t) with its first two derivatives (the drive's cos θ(t), a user's offset, a table column).
 
-    ``rate`` and ``acceleration`` default to central differences of ``value``; ``table(times)`` to a loop.
+    ``rate`` and ``acceleration`` default to central differences of ``value``; ``table(times)``,
+    ``rate_table(times)`` and ``acceleration_table(times)`` (the same on a time array) to loops.
     """
     value: object
     rate: object = None
     acceleration: object = None
     table: object = None
     name: str = "time function"
+    rate_table: object = None
+    acceleration_table: object = None
 
     def values(self, times):
         if self.table is not None:
             return np.asarray(self.table(times), dtype=float)
         return np.array([float(self.value(t)) for t in times])
+
+    def rates(self, times):
+        if self.rate_table is not None:
+            return np.asarray(self.rate_table(times), dtype=float)
+        return np.array([self.d1(t) for t in times], dtype=float)
+
+    def accelerations(self, times):
+        if self.acceleration_table is not None:
+            return np.asarray(self.acceleration_table(times), dtype=float)
+        return np.array([self.d2(t) for t in times], dtype=float)
 
     def d1(self, t):
         if self.rate is not None:
@@ -51,7 +64,8 @@ class TimeFunction:
         return (float(self.value(t + e)) - 2 * float(self.value(t)) + float(self.value(t - e))) / (e * e)
 
 
-CONSTANT = TimeFunction(lambda t: 1.0, lambda t: 0.0, lambda t: 0.0, lambda times: np.ones(len(times)), "constant")
+CONSTANT = TimeFunction(lambda t: 1.0, lambda t: 0.0, lambda t: 0.0, lambda times: np.ones(len(times)), "constant",
+                        lambda times: np.zeros(len(times)), lambda times: np.zeros(len(times)))
 
 
 class _Terms:

@@ -356,8 +356,8 @@ class MainSystem:
             if fn == 0:
                 continue
             f = full.functions[fn]
-            rates[:n_valid, fn] = [f.d1(t) for t in times[:n_valid]]
-            accelerations[:n_valid, fn] = [f.d2(t) for t in times[:n_valid]]
+            rates[:n_valid, fn] = f.rates(times[:n_valid])
+            accelerations[:n_valid, fn] = f.accelerations(times[:n_valid])
         return rates, accelerations
 
     def constant_load(self):
