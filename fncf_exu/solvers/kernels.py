@@ -23,45 +23,6 @@ PROJECTION_REBUILD_CONTRACTION = 0.5
 
 
 @njit(cache=True)
-def _residual(q, v, a, lam, F, active_fns, P, beta_p, out, res, c, lin):
-    """out[:nq] = −(M a + D v + K q + C_qᵀ λ − Q), out[nq:] = −β' c(q); ``res``, ``c``: work arrays; ``lin``:
-    the loads linear in q summed over the functions at this step (:func:`_linear_loads`)."""
-    (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
-     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
-    lu_row, lu_j = P[25], P[26]
-    nq = q.size
-    nc = lam.size
-    np.dot(M, a, res)          # into the work array: no temporary per iteration
-    for t in range(k_r.size):
-        res[k_r[t]] += k_v[t] * q[k_c[t]]
-    for t in range(d_r.size):
-        res[d_r[t]] += d_v[t] * v[d_c[t]]
-    for u in range(lu_row.size):
-        res[lu_row[u]] -= lin[u] * q[lu_j[u]]
-    for f in active_fns:
-        value = F[f]
-        for t in range(qc_ptr[f], qc_ptr[f + 1]):
-            res[qc_row[t]] -= qc_coef[t] * value
-    c[:] = 0.0
-    for t in range(cq_row.size):
-        r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
-        c[r] += cf * q[j] * q[k]
-        res[j] += cf * q[k] * lam[r]
-        res[k] += cf * q[j] * lam[r]
-    for t in range(cl_row.size):
-        r, j = cl_row[t], cl_j[t]
-        cf = cl_coef[t] * F[cl_fn[t]]
-        c[r] += cf * q[j]
-        res[j] += cf * lam[r]
-    for t in range(cc_row.size):
-        c[cc_row[t]] += cc_coef[t] * F[cc_fn[t]]
-    for i in range(nq):
-        out[i] = -res[i]
-    for i in range(nc):
-        out[nq + i] = -beta_p * c[i]
-
-
-@njit(cache=True)
 def _linear_loads(F, active_fns, P, lin):
     """lin[u] = Σ_f F_f coef over the terms of entry u (P[27]) of the loads linear in q."""
     ql_coef, ql_ptr, term_entry = P[20], P[21], P[27]
@@ -745,9 +706,13 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
     rtol, atol, contractivity, gamma_p, ctol = floats[6], floats[7], floats[8], floats[9], floats[10]
     nq = a.size
-    n = nq + lam.size
+    nc = lam.size
+    n = nq + nc
     rhs, q, v, dx, res, c, norms, A0inv, a0_state, lin = work
-    _linear_loads(F, active_fns, P, lin)     # once per step
+    (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
+    lu_row, lu_j = P[25], P[26]      # the loads linear in q, per distinct entry: lin (once per step)
+    _linear_loads(F, active_fns, P, lin)
     err_prev = np.inf
     norms[:] = 0.0
     for it in range(1, max_iter + 1):
@@ -755,7 +720,36 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             acc = acc_base[i] + c_acc * a[i]
             q[i] = q_base[i] + h * h * bt * acc
             v[i] = v_base[i] + h * gm * acc
-        _residual(q, v, a, lam, F, active_fns, P, beta_p, rhs, res, c, lin)
+        # rhs = −(M a + D v + K q + C_qᵀ λ − Q) and −β' c(q): written here, not called (a call passes ~35
+        # arrays, each reference-counted: 15 % of a step on a 7-mode set)
+        np.dot(M, a, res)          # into the work array: no temporary per iteration
+        for t in range(k_r.size):
+            res[k_r[t]] += k_v[t] * q[k_c[t]]
+        for t in range(d_r.size):
+            res[d_r[t]] += d_v[t] * v[d_c[t]]
+        for u in range(lu_row.size):
+            res[lu_row[u]] -= lin[u] * q[lu_j[u]]
+        for f in active_fns:
+            value = F[f]
+            for t in range(qc_ptr[f], qc_ptr[f + 1]):
+                res[qc_row[t]] -= qc_coef[t] * value
+        c[:] = 0.0
+        for t in range(cq_row.size):
+            r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
+            c[r] += cf * q[j] * q[k]
+            res[j] += cf * q[k] * lam[r]
+            res[k] += cf * q[j] * lam[r]
+        for t in range(cl_row.size):
+            r, j = cl_row[t], cl_j[t]
+            cf = cl_coef[t] * F[cl_fn[t]]
+            c[r] += cf * q[j]
+            res[j] += cf * lam[r]
+        for t in range(cc_row.size):
+            c[cc_row[t]] += cc_coef[t] * F[cc_fn[t]]
+        for i in range(nq):
+            rhs[i] = -res[i]
+        for i in range(nc):
+            rhs[nq + i] = -beta_p * c[i]
         rmax = 0.0
         for i in range(n):
             if not np.isfinite(rhs[i]):
@@ -769,7 +763,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         if rot_c >= 0:
             phi = np.arctan2(q[rot_s], q[rot_c]) - frame0
             _rotate(rhs, px, py, -phi)
-        dx[:] = Jinv @ rhs
+        np.dot(Jinv, rhs, dx)      # into the work array
         if rot_c >= 0:
             _rotate(dx, px, py, phi)
         dq0, q0, dq1, q1 = 0.0, 0.0, 0.0, 0.0
