@@ -35,8 +35,8 @@ print(json.dumps(out))
 
 def measure(checkout, cases, projection="on"):
     env = dict(os.environ, PYTHONPATH=str(checkout), OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")  # same BLAS for both
-    out = subprocess.run([sys.executable, "-c", SNIPPET, ",".join(cases), projection], env=env, capture_output=True, text=True,
-                         check=True, cwd=checkout)
+    out = subprocess.run([sys.executable, "-c", SNIPPET, ",".join(cases), projection], env=env, capture_output=True,
+                         text=True, check=True, cwd=checkout)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

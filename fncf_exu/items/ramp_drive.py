@@ -81,7 +81,8 @@ class RampDrive:
 
     def angles(self, times):
         ramp = self.t_full - self.t_start
-        return self._table(times, self.angle, lambda t: 0.5 * self.omega_max * ramp + self.omega_max * (t - self.t_full))
+        return self._table(times, self.angle,
+                           lambda t: 0.5 * self.omega_max * ramp + self.omega_max * (t - self.t_full))
 
     def angular_velocities(self, times):
         return self._table(times, self.angular_velocity, lambda t: np.full(t.shape, float(self.omega_max)))
