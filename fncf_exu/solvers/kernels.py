@@ -22,52 +22,35 @@ STALE_REFRESH_CONTRACTION = 0.1
 # × last increment, is this fraction of the tolerance (the velocity gets γ/(βh) times it; a free rigid spin with
 # the projection: phase error 1.4e-6 → 4.1e-7; +5.5 % / +12 % Newton iterations on pendulum / slider-crank-flexible)
 STALE_REMAINING = 1e-3
+# the refined projection without frame reuse rebuilds its inverse once a sweep contracts less than this
+PROJECTION_REBUILD_CONTRACTION = 0.5
 
 
 @njit(cache=True)
-def _residual(q, v, a, lam, F, active_fns, P, beta_p, out, res, c):
-    """out[:nq] = −(M a + D v + K q + C_qᵀ λ − Q), out[nq:] = −β' c(q); ``res``, ``c``: work arrays."""
-    (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
-     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P
-    nq = q.size
-    nc = lam.size
-    res[:] = M @ a
-    for t in range(k_r.size):
-        res[k_r[t]] += k_v[t] * q[k_c[t]]
-    for t in range(d_r.size):
-        res[d_r[t]] += d_v[t] * v[d_c[t]]
+def _linear_loads(F, active_fns, P, lin):
+    """lin[u] = Σ_f F_f coef over the terms of entry u (P[27]) of the loads linear in q."""
+    ql_coef, ql_ptr, term_entry = P[20], P[21], P[27]
+    lin[:] = 0.0
     for f in active_fns:
         value = F[f]
         for t in range(ql_ptr[f], ql_ptr[f + 1]):
-            res[ql_row[t]] -= ql_coef[t] * value * q[ql_j[t]]
-        for t in range(qc_ptr[f], qc_ptr[f + 1]):
-            res[qc_row[t]] -= qc_coef[t] * value
-    c[:] = 0.0
-    for t in range(cq_row.size):
-        r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
-        c[r] += cf * q[j] * q[k]
-        res[j] += cf * q[k] * lam[r]
-        res[k] += cf * q[j] * lam[r]
-    for t in range(cl_row.size):
-        r, j = cl_row[t], cl_j[t]
-        cf = cl_coef[t] * F[cl_fn[t]]
-        c[r] += cf * q[j]
-        res[j] += cf * lam[r]
-    for t in range(cc_row.size):
-        c[cc_row[t]] += cc_coef[t] * F[cc_fn[t]]
-    for i in range(nq):
-        out[i] = -res[i]
-    for i in range(nc):
-        out[nq + i] = -beta_p * c[i]
+            lin[term_entry[t]] += ql_coef[t] * value
 
 
 @njit(cache=True)
 def constraint_max(q, F, P, nc):
     """max |c(q)|."""
+    return _constraint_max(q, F, P, np.empty(nc))
+
+
+@njit(cache=True)
+def _constraint_max(q, F, P, c):
+    """max |c(q)|; ``c``: work array (nc)."""
+    nc = c.size
     cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
     cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
     cc_row, cc_coef, cc_fn = P[15], P[16], P[17]
-    c = np.zeros(nc)
+    c[:] = 0.0
     for t in range(cq_row.size):
         c[cq_row[t]] += cq_coef[t] * q[cq_j[t]] * q[cq_k[t]]
     for t in range(cl_row.size):
@@ -84,7 +67,7 @@ def constraint_max(q, F, P, nc):
 def iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J):
     """J = [[M + (K + H(λ) − ∂Q/∂q + γ' D)/β', C_qᵀ], [C_q, 0]] at (q, λ), in place."""
     (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
-     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
     nq = q.size
     J[:, :] = 0.0
     J[:nq, :nq] = M
@@ -528,47 +511,67 @@ def _transpose_times(q, mu, F, P, out):
 
 @njit(cache=True)
 def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_lam, acc, c_acc, g, r, y,
-                           max_sweeps, pconst):
+                           max_sweeps, pconst, w):
     """The same projection without frame reuse: iterative refinement on the full residual of
     [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)] with a possibly stale inverse, which converges to the exact
     (mass-orthogonal) projection; a stale inverse that contracts too slowly is rebuilt at q, in place.
-    Returns the number of rebuilds."""
+    ``w``: work (2 nq + nc). Returns the number of rebuilds."""
     M = P[0]
     nq, nc = x.size, g.size
     gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
     if gmax <= 1e-15 * xmax:
         return 0
-    x0 = x.copy()
-    mu = np.zeros(nc)
+    x0, dx, mu = w[:nq], w[nq:2 * nq], w[2 * nq:2 * nq + nc]
+    x0[:] = x
+    mu[:] = 0.0
     rebuilds = 0
     prev = np.inf
+    tol = 1e-14 * (xmax + gmax)
+    last = False
     for sweep in range(max_sweeps):
-        if sweep == 0:                  # x = x0, μ = 0: g is that of the entry
-            r[:nq] = 0.0
+        if sweep == 0:                  # x = x0, μ = 0: g is that of the entry, r[:nq] = 0
+            for i in range(nc):
+                r[nq + i] = -g[i]
+            rmax = gmax
         else:
             _transpose_times(q, mu, F, P, y[:nq])
-            r[:nq] = -(M @ (x - x0)) - y[:nq]
+            for i in range(nq):
+                dx[i] = x[i] - x0[i]
+            np.dot(M, dx, r[:nq])
+            for i in range(nq):
+                r[i] = -r[i] - y[i]
             if g_of == 0:
                 _velocity_rows(q, x, F, F1, P, g)
             else:
                 _acceleration_rows(q, v, x, F, F1, F2, P, g)
-        r[nq:] = -g
-        rmax = 0.0
-        for i in range(nq + nc):
-            rmax = max(rmax, abs(r[i]))
-        if rmax <= 1e-14 * (xmax + gmax):
+            r[nq:] = -g
+            rmax = 0.0
+            for i in range(nq + nc):
+                rmax = max(rmax, abs(r[i]))
+        if rmax <= tol:
             break
-        if sweep > 0 and rmax > 0.5 * prev:
+        if sweep > 0 and rmax > PROJECTION_REBUILD_CONTRACTION * prev:
             if rmax <= 1e-11 * (xmax + gmax):      # stagnates at round-off: converged
                 break
             projection_inverse(q, F, P, pconst, Ainv, A_work)   # stale: rebuild here, go on from the iterate
             rebuilds += 1
+        elif sweep > 0 and rmax * (rmax / prev) <= 0.5 * tol:
+            last = True                 # the measured contraction puts the next residual below tol: no check
         prev = rmax
-        y[:] = Ainv @ r
+        if sweep == 0:                  # only the constraint columns meet a non-zero r
+            for i in range(nq + nc):
+                s = 0.0
+                for j in range(nc):
+                    s += Ainv[i, nq + j] * r[nq + j]
+                y[i] = s
+        else:
+            y[:] = Ainv @ r
         for i in range(nq):
             x[i] += y[i]
         for i in range(nc):
             mu[i] += y[nq + i]
+        if last:
+            break
     if g_of == 1:
         for i in range(nq):
             acc[i] += c_acc * (x[i] - x0[i])
@@ -590,8 +593,13 @@ def _rotate(x, px, py, phi):
 @njit(cache=True)
 def active_functions(F):
     """Columns whose value is non-zero at this step (most DEM patterns are idle at any step)."""
+    return _active_functions(F, np.empty(F.size, dtype=np.int64))
+
+
+@njit(cache=True)
+def _active_functions(F, idx):
+    """:func:`active_functions` into ``idx`` (work, F.size): a view of it."""
     n = 0
-    idx = np.empty(F.size, dtype=np.int64)
     for f in range(F.size):
         if F[f] != 0.0:
             idx[n] = f
@@ -600,10 +608,11 @@ def active_functions(F):
 
 
 @njit(cache=True)
-def work_arrays(nq, nc):
+def work_arrays(nq, nc, n_lin):
+    """Work arrays of :func:`newton_step`; ``n_lin``: entries of the loads linear in q (P[25].size)."""
     n = nq + nc
     return (np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4),
-            np.empty((nq, nq)), np.zeros(1))
+            np.empty((nq, nq)), np.zeros(1), np.empty(n_lin))
 
 
 @njit(cache=True)
@@ -694,15 +703,20 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
     the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
-    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms, A0⁻¹, its state) of
-    :func:`work_arrays`, reused across steps.
+    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms, A0⁻¹, its state, the
+    linear loads' entries) of :func:`work_arrays`, reused across steps.
     """
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
     rtol, atol, contractivity, gamma_p, ctol = floats[6], floats[7], floats[8], floats[9], floats[10]
     nq = a.size
-    n = nq + lam.size
-    rhs, q, v, dx, res, c, norms, A0inv, a0_state = work
+    nc = lam.size
+    n = nq + nc
+    rhs, q, v, dx, res, c, norms, A0inv, a0_state, lin = work
+    (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
+    lu_row, lu_j = P[25], P[26]      # the loads linear in q, per distinct entry: lin (once per step)
+    _linear_loads(F, active_fns, P, lin)
     err_prev = np.inf
     norms[:] = 0.0
     for it in range(1, max_iter + 1):
@@ -710,7 +724,36 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             acc = acc_base[i] + c_acc * a[i]
             q[i] = q_base[i] + h * h * bt * acc
             v[i] = v_base[i] + h * gm * acc
-        _residual(q, v, a, lam, F, active_fns, P, beta_p, rhs, res, c)
+        # rhs = −(M a + D v + K q + C_qᵀ λ − Q) and −β' c(q): written here, not called (a call passes ~35
+        # arrays, each reference-counted: 15 % of a step on a 7-mode set)
+        np.dot(M, a, res)          # into the work array: no temporary per iteration
+        for t in range(k_r.size):
+            res[k_r[t]] += k_v[t] * q[k_c[t]]
+        for t in range(d_r.size):
+            res[d_r[t]] += d_v[t] * v[d_c[t]]
+        for u in range(lu_row.size):
+            res[lu_row[u]] -= lin[u] * q[lu_j[u]]
+        for f in active_fns:
+            value = F[f]
+            for t in range(qc_ptr[f], qc_ptr[f + 1]):
+                res[qc_row[t]] -= qc_coef[t] * value
+        c[:] = 0.0
+        for t in range(cq_row.size):
+            r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
+            c[r] += cf * q[j] * q[k]
+            res[j] += cf * q[k] * lam[r]
+            res[k] += cf * q[j] * lam[r]
+        for t in range(cl_row.size):
+            r, j = cl_row[t], cl_j[t]
+            cf = cl_coef[t] * F[cl_fn[t]]
+            c[r] += cf * q[j]
+            res[j] += cf * lam[r]
+        for t in range(cc_row.size):
+            c[cc_row[t]] += cc_coef[t] * F[cc_fn[t]]
+        for i in range(nq):
+            rhs[i] = -res[i]
+        for i in range(nc):
+            rhs[nq + i] = -beta_p * c[i]
         rmax = 0.0
         for i in range(n):
             if not np.isfinite(rhs[i]):
@@ -724,7 +767,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         if rot_c >= 0:
             phi = np.arctan2(q[rot_s], q[rot_c]) - frame0
             _rotate(rhs, px, py, -phi)
-        dx[:] = Jinv @ rhs
+        np.dot(Jinv, rhs, dx)      # into the work array
         if rot_c >= 0:
             _rotate(dx, px, py, phi)
         dq0, q0, dq1, q1 = 0.0, 0.0, 0.0, 0.0
@@ -846,10 +889,13 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     iterations = 0
     refreshes = 0.0
     norms = np.zeros(4)
-    work = work_arrays(nq, nc)
+    work = work_arrays(nq, nc, P[25].size)
+    fn_work = np.empty(F_table.shape[1], dtype=np.int64)
+    c_work = np.empty(nc)
     g_work = np.empty(nc)
     d_work = np.empty(nq + nc)
     d2_work = np.empty(nq + nc)
+    w_work = np.empty(2 * nq + nc)
     A_work = np.empty((nq + nc, nq + nc)) if (project and ints[0] < 0) else np.empty((0, 0))
     pconst = projection_constants(P, nq, project and ints[0] < 0)
     z_work = np.empty(r * frame_pos.size)
@@ -864,7 +910,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         lam_new[:] = lam
         F = F_table[i]
         status, its, norms = newton_step(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
-                                         step_ints, step_floats, active_functions(F), work)
+                                         step_ints, step_floats, _active_functions(F, fn_work), work)
         iterations += its
         refreshes += norms[3]
         norms[3] = refreshes
@@ -881,13 +927,13 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
             for level in range(2):
                 refreshes += _project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1_table[i],
                                                     F2_table[i], P, Pc, A_work, with_lam, acc, c_acc, g_work,
-                                                    d_work, d2_work, 8 + sweeps, pconst)
+                                                    d_work, d2_work, 8 + sweeps, pconst, w_work)
         elif project and nc > 0:
             for level in range(2):
                 _project_level(v if level == 0 else a, lam, level, q, v, a, F, F1_table[i], F2_table[i], P, split,
                                frame_p_arr[0], ints[0], ints[1], qpx, qpy, cpx, cpy, sweeps, with_lam, acc, c_acc,
                                g_work, d_work)
-        rec_residual[i] = constraint_max(q, F, P, nc)
+        rec_residual[i] = _constraint_max(q, F, P, c_work)
         if not rec_residual[i] <= selection[5]:
             norms[1] = rec_residual[i]
             return CONSTRAINTS_VIOLATED, i, iterations, norms, previous_total
@@ -1032,7 +1078,7 @@ def reduce_kernel_data(Pf, keep_q, qmap, cmap):
     """The kernel tuple P of an active set from the full set's by index selection (the same arrays, in the same
     order, as :class:`fncf_exu.system.assembly.ReducedArrays`: every term touching a dropped unknown vanishes)."""
     (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
-     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = Pf
+     cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = Pf[:25]
     nq = keep_q.size
     Mr = np.empty((nq, nq))
     for a in range(nq):
@@ -1060,7 +1106,34 @@ def reduce_kernel_data(Pf, keep_q, qmap, cmap):
             _mapped(cl_row, sl, cmap), _mapped(cl_j, sl, qmap), _picked(cl_coef, sl), _mapped(cl_fn, sl, e),
             _mapped(cc_row, sc, cmap), _picked(cc_coef, sc), _mapped(cc_fn, sc, e),
             _mapped(ql_row, sql, qmap), _mapped(ql_j, sql, qmap), _picked(ql_coef, sql), ql_ptr_r,
-            _mapped(qc_row, sqc, qmap), _picked(qc_coef, sqc), qc_ptr_r)
+            _mapped(qc_row, sqc, qmap), _picked(qc_coef, sqc), qc_ptr_r,
+            *load_union(_mapped(ql_row, sql, qmap), _mapped(ql_j, sql, qmap), nq))
+
+
+@njit(cache=True)
+def load_union(ql_row, ql_j, nq):
+    """(rows, columns, term → entry) of the distinct (row, column) entries of the loads linear in q, sorted by
+    row then column: the kernel sums the active functions' coefficients once per step, not once per Newton
+    iteration (the rotor's nodal patterns share one pattern: 4× fewer terms per iteration)."""
+    stride = max(nq, 1)
+    n = ql_row.size
+    keys = np.empty(n, dtype=np.int64)
+    for t in range(n):
+        keys[t] = ql_row[t] * stride + ql_j[t]
+    order = np.argsort(keys, kind="mergesort")
+    term_entry = np.empty(n, dtype=np.int64)
+    rows = np.empty(n, dtype=np.int64)
+    cols = np.empty(n, dtype=np.int64)
+    u = -1
+    last = -1
+    for o in range(n):
+        t = order[o]
+        if u < 0 or keys[t] != last:
+            u += 1
+            last = keys[t]
+            rows[u], cols[u] = last // stride, last % stride
+        term_entry[t] = u
+    return rows[:u + 1].copy(), cols[:u + 1].copy(), term_entry
 
 
 @njit(cache=True)
@@ -1500,7 +1573,7 @@ def warm_up():
     f64, i64 = np.zeros(0), np.zeros(0, dtype=np.int64)
     one_i, one_f = np.zeros(1, dtype=np.int64), np.ones(1)
     P = (np.eye(1), one_i, one_i, one_f, i64, i64, f64, i64, i64, i64, f64, i64, i64, f64, i64, i64, f64, i64,
-         i64, i64, f64, np.zeros(2, dtype=np.int64), i64, f64, np.zeros(2, dtype=np.int64))
+         i64, i64, f64, np.zeros(2, dtype=np.int64), i64, f64, np.zeros(2, dtype=np.int64), i64, i64, i64)
     n = 2
     x = [np.zeros(1) for _ in range(5)]
     ints = np.array([-1, -1, 2, 1], dtype=np.int64)
@@ -1517,5 +1590,5 @@ def warm_up():
               basis, bound, rec, 0, 1, projection)
     newton_step(np.zeros(1), np.zeros(0), np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), P, np.eye(1),
                 np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:11], active_functions(np.ones(1)),
-                work_arrays(1, 0))
+                work_arrays(1, 0, 0))
     constraint_max(np.zeros(1), np.ones(1), P, 0)

@@ -9,6 +9,7 @@
 >>> settings.timeIntegration.stepSize
 0.0001
 """
+import functools
 import sys
 import time
 from collections import OrderedDict
@@ -355,8 +356,8 @@ class MainSystem:
             if fn == 0:
                 continue
             f = full.functions[fn]
-            rates[:n_valid, fn] = [f.d1(t) for t in times[:n_valid]]
-            accelerations[:n_valid, fn] = [f.d2(t) for t in times[:n_valid]]
+            rates[:n_valid, fn] = f.rates(times[:n_valid])
+            accelerations[:n_valid, fn] = f.accelerations(times[:n_valid])
         return rates, accelerations
 
     def constant_load(self):
@@ -480,6 +481,7 @@ class Problem:
         """The tuple of arrays :mod:`fncf_exu.solvers.kernels` evaluates."""
         kd = getattr(self, "_kernel_data", None)
         if kd is None:
+            from fncf_exu.solvers.kernels import load_union
             A = self.arrays
             cq, cl, cc, ql, qc = A.c_quad, A.c_lin, A.c_const, A.q_lin, A.q_const
             c = np.ascontiguousarray
@@ -487,7 +489,8 @@ class Problem:
                 c(self.mass), *(c(x) for x in A.k_coo), *(c(x) for x in A.d_coo),
                 c(cq["row"]), c(cq["j"]), c(cq["k"]), c(cq["coef"]), c(cl["row"]), c(cl["j"]), c(cl["coef"]),
                 c(cl["fn"]), c(cc["row"]), c(cc["coef"]), c(cc["fn"]), c(ql["row"]), c(ql["j"]), c(ql["coef"]),
-                A.q_lin_ptr, c(qc["row"]), c(qc["coef"]), A.q_const_ptr)
+                A.q_lin_ptr, c(qc["row"]), c(qc["coef"]), A.q_const_ptr,
+                *load_union(c(ql["row"], dtype=np.int64), c(ql["j"], dtype=np.int64), self.nq))
         return kd
 
     def initial_coordinates(self, t=None):
@@ -1213,16 +1216,25 @@ def _projection_data(solver, problem, t, q, tables):
                       bool(ga.projectMultipliers)], dtype=np.int64)
     if flags[0] and problem._rot[0] < 0:       # no frame reuse: the full inverse, refined in the kernel
         Pc, frame = solver.projection_inverse(problem, t, q), np.zeros(1)
-        split = kernels.split_columns(np.zeros((1, 0)), 1)
+        split = _no_split()
     elif flags[0]:
         Pc, frame, split = solver.projection_columns(problem, t, q)
     else:
         Pc, frame = np.zeros((problem.nq + problem.nc, problem.nc)), np.zeros(1)
-        split = kernels.split_columns(np.zeros((1, 0)), 1)
-    px, py, nq = problem._px, problem._py, problem.nq
-    qsel, csel = px < nq, px >= nq
-    return (Pc, frame, tables.rates, tables.accelerations, px[qsel], py[qsel], px[csel] - nq, py[csel] - nq, flags,
-            split)
+        split = _no_split()
+    pairs = getattr(problem, "_projection_pairs", None)      # once per active set: 325 calls per variable run
+    if pairs is None:
+        px, py, nq = problem._px, problem._py, problem.nq
+        qsel, csel = px < nq, px >= nq
+        pairs = problem._projection_pairs = (px[qsel], py[qsel], px[csel] - nq, py[csel] - nq)
+    return (Pc, frame, tables.rates, tables.accelerations, *pairs, flags, split)
+
+
+@functools.lru_cache(maxsize=1)
+def _no_split():
+    """The empty split of :func:`fncf_exu.solvers.kernels.split_columns` (read only in the kernel)."""
+    from fncf_exu.solvers import kernels
+    return kernels.split_columns(np.zeros((1, 0)), 1)
 
 
 def _record_data(result, problem):
