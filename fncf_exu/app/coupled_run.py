@@ -89,7 +89,7 @@ def write_books_recording(path, books, extra, t_extra, recording_id=None):
 def run_drum_two_way(options, out_dir=None, progress=None):
     """rotor-drum, two-way: (arrays, summary), with the energy audit and the deformed-rotor scene frames."""
     import time
-    from fncf_exu.coupling.modal_structure import ModalStructure
+    from fncf_exu.coupling.fncf_structure import FNCFStructure
     from fncf_exu.rotor.drum import DrumSettings, initial_sphere_positions
     from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
     from fncf_exu.rotor.two_way import CoupledDrum
@@ -98,7 +98,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     settings = DrumSettings(dem_dt=options.dem_dt, seed=options.seed)
     geometry = RotorGeometry()
     every = substeps(options.dt, options.dem_dt)
-    structure = ModalStructure(model, options.make_drive(), options.dem_dt, options.damping()[0])
+    structure = FNCFStructure(model, options.make_drive(), options.dem_dt, options.damping()[0], t_end=options.t_end)
     start = time.perf_counter()
     drum = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
                        initial_sphere_positions(settings, geometry), options.coupling or "two-way")

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fncf_exu.coupling.modal_structure import ModalStructure
+from fncf_exu.coupling.fncf_structure import FNCFStructure
 from fncf_exu.rotor.drum import DrumSettings
 from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
 from fncf_exu.rotor.two_way import CoupledDrum
@@ -46,7 +46,7 @@ def sphere_impact(model, coupling, dem_dt=1e-4, t_end=0.2, damping_ratio=0.02, s
     geometry = geometry or RotorGeometry()
     settings = settings or DrumSettings(n_spheres=1, dem_dt=dem_dt)
     drive, start, _ = impact_scene(geometry, settings, drop_height)
-    structure = ModalStructure(model, drive, dem_dt, damping_ratio)
+    structure = FNCFStructure(model, drive, dem_dt, damping_ratio, t_end=t_end)
     drum = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry, start, coupling, wall=False,
                        rotor_contact=(1.0, 1.0))
     series = {k: [] for k in ("t", "sphere_position", "sphere_velocity", "tip_deflection", "structure_impulse",

@@ -82,6 +82,7 @@ from fncf_exu.items.object_mass_point import ObjectMassPoint, ObjectMassPoint2D 
 from fncf_exu.items.pinned_reference import PinnedReference  # noqa: E402,F401
 from fncf_exu.items.prescribed_rotation import PrescribedRotation  # noqa: E402,F401
 from fncf_exu.items.load_body_nodal import LoadBodyNodal, LoadBodyNodalTable  # noqa: E402,F401
+from fncf_exu.items.load_body_external import LoadBodyExternal  # noqa: E402,F401
 from fncf_exu.items.sensors import SensorNodeDeflection  # noqa: E402,F401
 from fncf_exu.system.assembly import Assembler, FullProblem, check_function_values  # noqa: E402
 
@@ -788,6 +789,31 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     ``settings.checkpointEvery`` > 0 the state and the records so far go to ``settings.checkpointFile``
     every that many seconds of simulated time; ``resume`` (such a file) continues a run from it.
     """
+    run = _prepare_run(mbs, simulationSettings, basis, resume)
+    solver, basis, result = run.solver, run.basis, run.result
+    wall_start = time.perf_counter()
+    try:
+        if run.compiled:
+            _run_compiled(mbs, solver, basis, result, run.problem, run.state, run.times, run.tables, run.h, progress,
+                          wall_start, run.start, run.checkpoints)
+        else:
+            _run_stepwise(mbs, solver, basis, result, run.problem, run.state, run.t0, run.h, run.n_steps, progress,
+                          wall_start, run.start, run.checkpoints)
+    except (SolverDivergenceError, LoadError) as err:
+        result.info = _info(solver, basis, time.perf_counter() - wall_start)
+        result.store_sensors()
+        err.partial_result = result
+        raise
+    result.info = _info(solver, basis, time.perf_counter() - wall_start)
+    result.info["resumed_from_step"] = run.start
+    result.store_sensors()
+    return result
+
+
+def _prepare_run(mbs, simulationSettings, basis, resume=None):
+    """What SolveDynamic and :class:`~fncf_exu.system.stepper.DynamicSolver` share: settings checked, solver,
+    basis, records, checkpoints, the initial (or resumed) state and, for the compiled engine, the tabulated
+    time functions."""
     settings = simulationSettings or SimulationSettings()
     ti = settings.timeIntegration
     ti.validate()
@@ -821,29 +847,16 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
         from fncf_exu.solvers.kernels import warm_up
         warm_up()
     compiled = solver.engine == "numba" and getattr(basis, "measure", None) in (None, "modal")
+    times = t0 + h * np.arange(1, n_steps + 1)
+    tables = None
     if compiled:
-        times = t0 + h * np.arange(1, n_steps + 1)
         values, n_valid, error = mbs.tabulate(times)    # loads and drives once, outside the timed loop
         rates, accelerations = mbs.tabulate_derivatives(times, n_valid)
         tables = SimpleNamespace(values=np.ascontiguousarray(values), n_valid=n_valid, error=error, rates=rates,
                                  accelerations=accelerations)
-    wall_start = time.perf_counter()
-    try:
-        if compiled:
-            _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, progress, wall_start,
-                          start, checkpoints)
-        else:
-            _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, progress, wall_start,
-                          start, checkpoints)
-    except (SolverDivergenceError, LoadError) as err:
-        result.info = _info(solver, basis, time.perf_counter() - wall_start)
-        result.store_sensors()
-        err.partial_result = result
-        raise
-    result.info = _info(solver, basis, time.perf_counter() - wall_start)
-    result.info["resumed_from_step"] = start
-    result.store_sensors()
-    return result
+    return SimpleNamespace(settings=settings, solver=solver, basis=basis, result=result, checkpoints=checkpoints,
+                           n_steps=n_steps, h=h, t0=t0, start=start, problem=problem, state=state, compiled=compiled,
+                           times=times, tables=tables)
 
 
 class Checkpoints:
@@ -955,6 +968,7 @@ def _run_stepwise(mbs, solver, basis, result, problem, state, t0, h, n_steps, pr
             checkpoints.save(step, problem, state, result, basis)
         if progress and step % report_every == 0:
             progress(step, n_steps, state.t, time.perf_counter() - wall_start)
+    return problem, state
 
 
 def _deflection_bound(mbs, solver, problem, q):
@@ -972,7 +986,22 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
                   checkpoints):
     """Stretches of steps in one compiled call; back in Python only where the basis may change its
     active set, where the iteration matrix needs refreshing, and for progress reports."""
-    from fncf_exu.solvers import kernels
+    q, v, a, acc, lam, selection, dwell, chunk = _compiled_inputs(solver, basis, result, state, times, start,
+                                                                  checkpoints)
+    i = start
+    n_run = tables.n_valid
+    n_steps = times.size
+    mbs._run_table = (times, tables.values)
+    try:
+        _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
+                       q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps)
+    finally:
+        mbs._run_table = None
+        mbs._load_values_t = None
+
+
+def _compiled_inputs(solver, basis, result, state, times, start, checkpoints):
+    """(q, v, a, acc, lam, selection, dwell, chunk): the compiled loop's state arrays and basis parameters."""
     n_steps = times.size
     result.t[:] = times
     if result.selection_energy is None:
@@ -986,15 +1015,7 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
     chunk = max(1, n_steps // 20)
     if checkpoints.every_steps:
         chunk = min(chunk, checkpoints.every_steps)
-    i = start
-    n_run = tables.n_valid
-    mbs._run_table = (times, tables.values)
-    try:
-        _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
-                       q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps)
-    finally:
-        mbs._run_table = None
-        mbs._load_values_t = None
+    return q, v, a, acc, lam, selection, dwell, chunk
 
 
 def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
@@ -1055,6 +1076,7 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         raise solver._diverged(what, i + 1, times[i], [tuple(norms)], problem)
     if tables.error is not None:
         raise tables.error
+    return problem, q, v, a, acc, lam, i
 
 
 def _projection_data(solver, problem, t, q, tables):

@@ -1,0 +1,222 @@
+"""The pinned, driven rotor as an FNCF system stepped with the DEM (SPEC §13): the interface of
+:class:`~fncf_exu.coupling.modal_structure.ModalStructure`, backed by the project's items and solver (ObjectFNCF,
+PinnedReference, PrescribedRotation, LoadBodyExternal, :class:`~fncf_exu.system.stepper.DynamicSolver`), so the
+body's physics is the one written in the items, and a variable basis runs on it.
+
+* One structural step per DEM step (generalized-α, the system's projection).
+* A contact impulse: its modal part on the modes with ω_k·dt ≤ ``low_mode_limit`` is a velocity jump
+  (:meth:`DynamicSolver.ApplyImpulse`: the FNCF generalized impulse, projected on the constraints); on the other
+  modes it is a force held over the next step (they ring many times per step; a jump would put energy in them
+  that no sphere paid for). Its moment about the pin is part of the jump: the drive reacts it impulsively.
+* Drive work: the drive constraint's power λ c_t (its multiplier times ∂c/∂t; exact for an ideal rheonomic
+  constraint, ∫ by the trapezoid over each step) plus, at a jump, μ c_t of its constraint impulse μ (exact).
+  Not from the angular momentum: that needs the body's inertia split, which is the item's business.
+* Damping dissipation: ∫ q̇ᵀDq̇ dt (trapezoid) with the system's damping matrix.
+"""
+import numpy as np
+
+from fncf_exu import system as fs
+from fncf_exu.errors import SettingsError
+from fncf_exu.items.load_body_external import LoadBodyExternal
+from fncf_exu.system.stepper import DynamicSolver
+
+DEFAULT_SPECTRAL_RADIUS = 1.0      # no numerical dissipation in the energy books (measured: README / tests)
+
+
+class FNCFStructure:
+    """``model`` (2D :class:`~fncf_exu.fem.modal.ModalModel`) pinned at its reference point, its angle prescribed by
+    ``drive``; modal damping ratio ``damping_ratio``; ``t_end`` the horizon (steps are tabulated once);
+    ``basis`` None (all modes) or a VariableBasis; starts from the static state of t = 0 (SolveStatic)."""
+
+    def __init__(self, model, drive, dt, damping_ratio=0.0, low_mode_limit=1.0, t_end=1.0, basis=None,
+                 spectral_radius=DEFAULT_SPECTRAL_RADIUS, form="compact", static_start=True):
+        if not (np.isfinite(dt) and dt > 0):
+            raise SettingsError(f"dt must be finite and > 0, got {dt!r}")
+        if not (np.isfinite(damping_ratio) and 0 <= damping_ratio < 1):
+            raise SettingsError(f"damping_ratio must lie in [0, 1), got {damping_ratio!r}")
+        if model.dim != 2:
+            raise SettingsError(f"FNCFStructure is planar; the model has dim {model.dim!r}")
+        self.model, self.drive, self.dt = model, drive, float(dt)
+        self.m = int(model.n_modes)
+        self.omega = np.asarray(model.omega, dtype=float)
+        self.zeta = float(damping_ratio)
+        self.low = self.omega * self.dt <= low_mode_limit
+        self.modes3 = np.asarray(model.mode_vectors(), dtype=float)                # (m, n, 2)
+        mbs = self.mbs = fs.MainSystem()
+        self.body = mbs.AddObject(fs.ObjectFNCF(model, form, dampingRatio=damping_ratio,
+                                                referenceRotation=float(drive.angle(0.0)),
+                                                initialAngularVelocity=float(drive.angular_velocity(0.0))))
+        mbs.AddConstraint(fs.PinnedReference(self.body))
+        self.drive_item = fs.PrescribedRotation(drive, self.body)
+        mbs.AddConstraint(self.drive_item)
+        self.load = LoadBodyExternal(self.body)
+        mbs.AddLoad(self.load)
+        mbs.Assemble()
+        n = max(1, int(np.ceil(t_end / self.dt - 1e-9)))
+        settings = fs.time_step_settings(self.dt, n * self.dt)
+        settings.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
+        settings.maximumDeflection = 10.0          # the coupling reports deflections; no run-away guard here
+        if static_start:
+            fs.SolveStatic(mbs, settings)
+        self.solver = DynamicSolver(mbs, settings, basis).InitializeSolver()
+        obj = mbs.objects[self.body]
+        self._lay = obj.body.layout(None)
+        self._start = mbs.coordinate_index(self.body)[0]
+        self._drive_row = int(self.drive_item.rows)
+        self._drive_terms = _row_terms(mbs.full.c_lin, self._drive_row)
+        self.held = np.zeros(self.m)               # modal force over the next step
+        self.held_moment = 0.0
+        self.damping_dissipation = 0.0
+        self.drive_work = 0.0
+        self.drive_impulse = 0.0
+        self.impulse_work = 0.0                    # work of the applied jumps on the body
+        self.load_work = 0.0                       # work of the held forces (and moments)
+        self.received_impulse = np.zeros(self.mbs.full.nq)   # Σ generalized impulses (jumps + held force · dt)
+        self._powers = self._step_powers()
+        self._Q_prev = np.zeros(self.mbs.full.nq)
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def t(self):
+        return self.solver.t
+
+    def _modal(self, x):
+        out = np.zeros(self.m)
+        p = self.solver.problem
+        out[p.active_modes] = x[p.lay.delta]
+        return out
+
+    @property
+    def q(self):
+        return self._modal(self.solver.q)
+
+    @property
+    def v(self):
+        return self._modal(self.solver.v)
+
+    def theta(self, t=None):
+        return float(self.drive.angle(self.t if t is None else t))
+
+    def theta_dot(self, t=None):
+        return float(self.drive.angular_velocity(self.t if t is None else t))
+
+    def kinetic_energy(self):
+        v = self.solver.v
+        return float(0.5 * v @ (self.solver.problem.mass @ v))
+
+    def strain_energy(self):
+        q = self.solver.q
+        return float(0.5 * q @ (self.solver.problem.stiffness @ q))
+
+    def energy(self):
+        return self.kinetic_energy() + self.strain_energy()
+
+    def node_deflection(self, node, q=None):
+        """Body-frame deflection (2,) of a node."""
+        return self.modes3[:, node, :].T @ (self.q if q is None else q)
+
+    @property
+    def active_modes(self):
+        return self.solver.active_modes
+
+    # ------------------------------------------------------------------ the drive's power
+
+    def _drive_factor(self):
+        """(∂c/∂t, C_q·∂q/∂θ) of the drive row at the current state (c = ρ₁ cos θ(t) − ρ₀ sin θ(t))."""
+        s = self.solver
+        qf = s.full_vector(s.q)
+        j, coef, fn = self._drive_terms
+        rate = float(np.sum(coef * s.function_rates()[fn] * qf[j]))
+        rho = self._start + self._lay.rho
+        turn = np.zeros_like(qf)
+        turn[rho[0::2]], turn[rho[1::2]] = -qf[rho[1::2]], qf[rho[0::2]]      # ∂ρ/∂θ, column by column
+        lever = float(np.sum(coef * s.function_values()[fn] * turn[j]))
+        return rate, lever
+
+    def _step_powers(self):
+        """(drive power λ c_t, drive torque, damping power q̇ᵀDq̇) now."""
+        s = self.solver
+        lam = float(s.multipliers([self._drive_row])[0])
+        rate, lever = self._drive_factor()
+        v = s.v
+        return lam * rate, -lam * lever, float(v @ (s.problem.damping @ v))
+
+    # ------------------------------------------------------------------ stepping
+
+    def advance(self, extra_force=None):
+        """Advance [t, t + dt] with the held contact force and ``extra_force`` (modal). Generalized-α takes a load as
+        its value at the step's end (second order for smooth loads; a force held over one step acts, in effect, as
+        half in this step and half in the next)."""
+        f = self.held.copy()
+        if extra_force is not None:
+            f += extra_force
+        values = self.load.values(moment=self.held_moment, modal=f)
+        s = self.solver
+        s.SetLoadValues(self.load, values)
+        q0 = s.full_vector(s.q)
+        p0, tau0, d0 = self._powers
+        s.SolveSteps(1)
+        self._powers = p1, tau1, d1 = self._step_powers()
+        h = self.dt
+        self.drive_work += 0.5 * h * (p0 + p1)
+        self.drive_impulse += 0.5 * h * (tau0 + tau1)
+        self.damping_dissipation += 0.5 * h * (d0 + d1)
+        q1 = s.full_vector(s.q)
+        Q = self.load.generalized(self.mbs, q1, values)
+        # generalized-α samples the load at the step's end; its work over the step is the trapezoid of the loads
+        # at both ends (exact at ρ∞ = 1 for the modal and force columns)
+        self.load_work += float((0.5 * (self._Q_prev + Q)) @ (q1 - q0))
+        self._Q_prev = Q
+        self.received_impulse += h * Q
+        self.held = np.zeros(self.m)
+        self.held_moment = 0.0
+
+    def modal_impulse(self, nodes, nodal_impulses):
+        """Φᵀ j (m,) of body-frame nodal impulses (k, 2) on ``nodes`` (k,)."""
+        return np.einsum("mkc,kc->m", self.modes3[:, nodes, :], nodal_impulses)
+
+    def apply_impulse(self, modal, moment):
+        """A contact impulse now: ``modal`` (Φᵀ j, body frame) jumps the low modes' velocities and is held as a force
+        over the next step on the others; ``moment`` (world, about the pin) is reacted by the drive at once."""
+        modal = np.asarray(modal, dtype=float)
+        s = self.solver
+        jump = self.load.values(moment=moment, modal=np.where(self.low, modal, 0.0))
+        g = self.load.generalized(self.mbs, s.full_vector(s.q), jump)
+        rate, lever = self._drive_factor()
+        mu, work = s.ApplyImpulse(g)
+        mu_drive = float(mu[self._drive_row])
+        self.drive_work += mu_drive * rate
+        self.drive_impulse += -mu_drive * lever
+        self.impulse_work += work
+        self.received_impulse += g
+        self.held = self.held + np.where(self.low, 0.0, modal / self.dt)
+        self._powers = self._step_powers()
+
+    def apply_force(self, modal, moment):
+        """A force over the coming step (modal Φᵀ f and its world moment about the pin), on all modes."""
+        self.held = self.held + np.asarray(modal, dtype=float)
+        self.held_moment += float(moment)
+
+    # ------------------------------------------------------------------ the boundary
+
+    def point_modes(self, i, j, s):
+        """(k, m, 2): mode shapes at points on edges (i, j) at parameter s, linear along the edge."""
+        s = np.asarray(s, dtype=float)[:, None, None]
+        a = np.transpose(self.modes3[:, i, :], (1, 0, 2))
+        b = np.transpose(self.modes3[:, j, :], (1, 0, 2))
+        return (1.0 - s) * a + s * b
+
+    def mobility(self, phi):
+        """(k, 2, 2) body-frame mobility Σ_low φ φᵀ at points with mode shapes ``phi`` (k, m, 2)."""
+        low = phi[:, self.low, :]
+        return np.einsum("kmc,kmd->kcd", low, low)
+
+    def numerical_dissipation(self, e0):
+        """Energy the integrator lost since the structural energy was ``e0``: the books' remainder."""
+        return self.drive_work + self.impulse_work + self.load_work - self.damping_dissipation - (self.energy() - e0)
+
+
+def _row_terms(c_lin, row):
+    sel = c_lin["row"] == row
+    return c_lin["j"][sel], c_lin["coef"][sel], c_lin["fn"][sel]
