@@ -11,7 +11,13 @@ body's physics is the one written in the items, and a variable basis runs on it.
 * Drive work: the drive constraint's power λ c_t (its multiplier times ∂c/∂t; exact for an ideal rheonomic
   constraint, ∫ by the trapezoid over each step) plus, at a jump, μ c_t of its constraint impulse μ (exact).
   Not from the angular momentum: that needs the body's inertia split, which is the item's business.
-* Damping dissipation: ∫ q̇ᵀDq̇ dt (trapezoid) with the system's damping matrix.
+* Damping dissipation: h v̄ᵀDv̄ per step, v̄ the step's mean velocity, with the system's damping matrix: exactly
+  what the trapezoidal rule (generalized-α at ρ∞ = 1, the default here) dissipates on the linear part.
+* Modes with ω_k·dt > ``low_mode_limit`` (``unresolved="quasi-static"``, the default) are not in the FNCF body: they
+  follow their held force quasi-statically, q_k = f_k/ω_k², without velocity, as in ModalStructure (the spin's
+  load on them, ~1e-10 m at 100 rpm, is left out). ``"integrated"`` keeps every mode in the body: generalized-α
+  then integrates modes with ω·dt up to 15 at the DEM step, and the held forces pump them (measured: the
+  sphere-impact audit creates 176 % of the impact energy at ρ∞ = 1, 15 % at ρ∞ = 0).
 """
 import numpy as np
 
@@ -20,6 +26,7 @@ from fncf_exu.errors import SettingsError
 from fncf_exu.items.load_body_external import LoadBodyExternal
 from fncf_exu.system.stepper import DynamicSolver
 
+UNRESOLVED = ("quasi-static", "integrated")
 DEFAULT_SPECTRAL_RADIUS = 1.0      # no numerical dissipation in the energy books (measured: README / tests)
 
 
@@ -29,7 +36,7 @@ class FNCFStructure:
     ``basis`` None (all modes) or a VariableBasis; starts from the static state of t = 0 (SolveStatic)."""
 
     def __init__(self, model, drive, dt, damping_ratio=0.0, low_mode_limit=1.0, t_end=1.0, basis=None,
-                 spectral_radius=DEFAULT_SPECTRAL_RADIUS, form="compact", static_start=True):
+                 spectral_radius=DEFAULT_SPECTRAL_RADIUS, form="compact", static_start=True, unresolved="quasi-static"):
         if not (np.isfinite(dt) and dt > 0):
             raise SettingsError(f"dt must be finite and > 0, got {dt!r}")
         if not (np.isfinite(damping_ratio) and 0 <= damping_ratio < 1):
@@ -41,9 +48,19 @@ class FNCFStructure:
         self.omega = np.asarray(model.omega, dtype=float)
         self.zeta = float(damping_ratio)
         self.low = self.omega * self.dt <= low_mode_limit
+        if unresolved not in UNRESOLVED:
+            raise SettingsError(f"unresolved must be one of {', '.join(UNRESOLVED)}, got {unresolved!r}")
+        if unresolved == "quasi-static" and not np.all(self.low[:int(self.low.sum())]):
+            raise SettingsError("the modes must be sorted by frequency (the resolved ones first)")
+        self.unresolved = unresolved
+        # the modes in the FNCF body: all, or the resolved ones (at least one: the rigid limit keeps its first mode)
+        self.n_body = self.m if unresolved == "integrated" else max(1, int(self.low.sum()))
+        self._static = np.arange(self.n_body, self.m)        # quasi-static: q_k = f_k / ω_k², no velocity
+        self.q_static = np.zeros(self._static.size)
         self.modes3 = np.asarray(model.mode_vectors(), dtype=float)                # (m, n, 2)
         mbs = self.mbs = fs.MainSystem()
-        self.body = mbs.AddObject(fs.ObjectFNCF(model, form, dampingRatio=damping_ratio,
+        body_model = model if self.n_body == self.m else model.truncated(self.n_body)
+        self.body = mbs.AddObject(fs.ObjectFNCF(body_model, form, dampingRatio=damping_ratio,
                                                 referenceRotation=float(drive.angle(0.0)),
                                                 initialAngularVelocity=float(drive.angular_velocity(0.0))))
         mbs.AddConstraint(fs.PinnedReference(self.body))
@@ -81,15 +98,17 @@ class FNCFStructure:
     def t(self):
         return self.solver.t
 
-    def _modal(self, x):
+    def _modal(self, x, static=None):
         out = np.zeros(self.m)
         p = self.solver.problem
         out[p.active_modes] = x[p.lay.delta]
+        if static is not None:
+            out[self._static] = static
         return out
 
     @property
     def q(self):
-        return self._modal(self.solver.q)
+        return self._modal(self.solver.q, self.q_static)
 
     @property
     def v(self):
@@ -107,7 +126,8 @@ class FNCFStructure:
 
     def strain_energy(self):
         q = self.solver.q
-        return float(0.5 * q @ (self.solver.problem.stiffness @ q))
+        w = self.omega[self._static]
+        return float(0.5 * q @ (self.solver.problem.stiffness @ q) + 0.5 * np.sum((w * self.q_static) ** 2))
 
     def energy(self):
         return self.kinetic_energy() + self.strain_energy()
@@ -135,12 +155,12 @@ class FNCFStructure:
         return rate, lever
 
     def _step_powers(self):
-        """(drive power λ c_t, drive torque, damping power q̇ᵀDq̇) now."""
+        """(drive power λ c_t, drive torque) now."""
         s = self.solver
         lam = float(s.multipliers([self._drive_row])[0])
         rate, lever = self._drive_factor()
-        v = s.v
-        return lam * rate, -lam * lever, float(v @ (s.problem.damping @ v))
+        self._damping_before = s.problem.damping
+        return lam * rate, -lam * lever
 
     # ------------------------------------------------------------------ stepping
 
@@ -151,17 +171,24 @@ class FNCFStructure:
         f = self.held.copy()
         if extra_force is not None:
             f += extra_force
-        values = self.load.values(moment=self.held_moment, modal=f)
+        self.q_static = f[self._static] / self.omega[self._static] ** 2
+        values = self.load.values(moment=self.held_moment, modal=f[:self.n_body])
         s = self.solver
         s.SetLoadValues(self.load, values)
         q0 = s.full_vector(s.q)
-        p0, tau0, d0 = self._powers
+        v0 = s.v.copy()
+        p0, tau0 = self._powers
         s.SolveSteps(1)
-        self._powers = p1, tau1, d1 = self._step_powers()
+        self._powers = p1, tau1 = self._step_powers()
         h = self.dt
         self.drive_work += 0.5 * h * (p0 + p1)
         self.drive_impulse += 0.5 * h * (tau0 + tau1)
-        self.damping_dissipation += 0.5 * h * (d0 + d1)
+        if v0.size == s.v.size:
+            vm = 0.5 * (v0 + s.v)           # h v̄ᵀDv̄: exactly what the trapezoidal rule (ρ∞ = 1) dissipates
+            self.damping_dissipation += h * float(vm @ (s.problem.damping @ vm))
+        else:                               # the active set changed in the step: the trapezoid of the powers
+            self.damping_dissipation += 0.5 * h * (float(v0 @ (self._damping_before @ v0))
+                                                   + float(s.v @ (s.problem.damping @ s.v)))
         q1 = s.full_vector(s.q)
         Q = self.load.generalized(self.mbs, q1, values)
         # generalized-α samples the load at the step's end; its work over the step is the trapezoid of the loads
@@ -181,7 +208,7 @@ class FNCFStructure:
         over the next step on the others; ``moment`` (world, about the pin) is reacted by the drive at once."""
         modal = np.asarray(modal, dtype=float)
         s = self.solver
-        jump = self.load.values(moment=moment, modal=np.where(self.low, modal, 0.0))
+        jump = self.load.values(moment=moment, modal=np.where(self.low, modal, 0.0)[:self.n_body])
         g = self.load.generalized(self.mbs, s.full_vector(s.q), jump)
         rate, lever = self._drive_factor()
         mu, work = s.ApplyImpulse(g)
