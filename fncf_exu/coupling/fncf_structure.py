@@ -159,7 +159,7 @@ class FNCFStructure:
         s = self.solver
         lam = float(s.multipliers([self._drive_row])[0])
         rate, lever = self._drive_factor()
-        self._damping_before = s.problem.damping
+        self._damping_before = s.problem.arrays.d_coo
         return lam * rate, -lam * lever
 
     # ------------------------------------------------------------------ stepping
@@ -185,10 +185,10 @@ class FNCFStructure:
         self.drive_impulse += 0.5 * h * (tau0 + tau1)
         if v0.size == s.v.size:
             vm = 0.5 * (v0 + s.v)           # h v̄ᵀDv̄: exactly what the trapezoidal rule (ρ∞ = 1) dissipates
-            self.damping_dissipation += h * float(vm @ (s.problem.damping @ vm))
+            self.damping_dissipation += h * _quadratic(s.problem.arrays.d_coo, vm)
         else:                               # the active set changed in the step: the trapezoid of the powers
-            self.damping_dissipation += 0.5 * h * (float(v0 @ (self._damping_before @ v0))
-                                                   + float(s.v @ (s.problem.damping @ s.v)))
+            self.damping_dissipation += 0.5 * h * (_quadratic(self._damping_before, v0)
+                                                   + _quadratic(s.problem.arrays.d_coo, s.v))
         q1 = s.full_vector(s.q)
         Q = self.load.generalized(self.mbs, q1, values)
         # generalized-α samples the load at the step's end; its work over the step is the trapezoid of the loads
@@ -242,6 +242,12 @@ class FNCFStructure:
     def numerical_dissipation(self, e0):
         """Energy the integrator lost since the structural energy was ``e0``: the books' remainder."""
         return self.drive_work + self.impulse_work + self.load_work - self.damping_dissipation - (self.energy() - e0)
+
+
+def _quadratic(coo, v):
+    """vᵀDv of a COO matrix (rows, cols, values)."""
+    r, c, d = coo
+    return float(np.sum(d * v[r] * v[c]))
 
 
 def _row_terms(c_lin, row):

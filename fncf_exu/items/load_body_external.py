@@ -81,6 +81,8 @@ class LoadBodyExternal:
         Q = np.zeros(mbs.full.nq)
         Q[idx[lay.t]] = values[:2]
         rho = idx[lay.rho]
-        Q[rho] = values[2] * (_torque_matrix(body.spec, np.array([1.0]), 0) @ q_full[rho])
+        if getattr(self, "_unit_torque", None) is None:
+            self._unit_torque = _torque_matrix(body.spec, np.array([1.0]), 0)
+        Q[rho] = values[2] * (self._unit_torque @ q_full[rho])
         Q[idx[lay.delta]] = values[3:]
         return Q
