@@ -55,7 +55,10 @@ class FNCFStructure:
         self.unresolved = unresolved
         # the modes in the FNCF body: all, or the resolved ones (at least one: the rigid limit keeps its first mode)
         self.n_body = self.m if unresolved == "integrated" else max(1, int(self.low.sum()))
-        self._static = np.arange(self.n_body, self.m)        # quasi-static: q_k = f_k / ω_k², no velocity
+        # quasi-static: q_k = f_k / ω_k², no velocity (in the rigid limit the body's one mode is unresolved too: it
+        # takes no load and stays at its static state)
+        self._static = np.flatnonzero(~self.low) if unresolved == "quasi-static" else np.zeros(0, dtype=int)
+        self._loaded = np.ones(self.n_body, bool) if unresolved == "integrated" else self.low[:self.n_body]
         self.q_static = np.zeros(self._static.size)
         self.modes3 = np.asarray(model.mode_vectors(), dtype=float)                # (m, n, 2)
         mbs = self.mbs = fs.MainSystem()
@@ -103,7 +106,7 @@ class FNCFStructure:
         p = self.solver.problem
         out[p.active_modes] = x[p.lay.delta]
         if static is not None:
-            out[self._static] = static
+            out[self._static] = static          # (over an unresolved mode of the body: the rigid limit)
         return out
 
     @property
@@ -112,7 +115,7 @@ class FNCFStructure:
 
     @property
     def v(self):
-        return self._modal(self.solver.v)
+        return self._modal(self.solver.v, 0.0)
 
     def theta(self, t=None):
         return float(self.drive.angle(self.t if t is None else t))
@@ -172,7 +175,7 @@ class FNCFStructure:
         if extra_force is not None:
             f += extra_force
         self.q_static = f[self._static] / self.omega[self._static] ** 2
-        values = self.load.values(moment=self.held_moment, modal=f[:self.n_body])
+        values = self.load.values(moment=self.held_moment, modal=np.where(self._loaded, f[:self.n_body], 0.0))
         s = self.solver
         s.SetLoadValues(self.load, values)
         q0 = s.full_vector(s.q)
