@@ -6,7 +6,10 @@
 >>> # solver.SetLoadValues(load, values); solver.SolveSteps(1); solver.ApplyImpulse(impulse)
 
 It shares SolveDynamic's set-up and compiled loop (:func:`fncf_exu.system.main_system._prepare_run`,
-``_compiled_loop``): the same integrator, basis, records and sensors.
+``_compiled_inputs``, ``_compiled_loop``): the same integrator, basis, records and sensors; stepping in pieces
+reproduces one SolveDynamic bitwise (tests/test_fncf_structure.py). ``_compiled_loop`` returns its final
+(problem, q, v, a, acc, lam, i): after an active-set change its arrays are new ones, so a caller that goes on
+stepping needs them.
 """
 import time
 from types import SimpleNamespace
