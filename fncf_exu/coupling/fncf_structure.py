@@ -27,7 +27,7 @@ from fncf_exu.items.load_body_external import LoadBodyExternal
 from fncf_exu.system.stepper import DynamicSolver
 
 UNRESOLVED = ("quasi-static", "integrated")
-DEFAULT_SPECTRAL_RADIUS = 1.0      # no numerical dissipation in the energy books (measured: README / tests)
+DEFAULT_SPECTRAL_RADIUS = 1.0      # no numerical dissipation: the books close (tests/test_fncf_structure.py)
 
 
 class FNCFStructure:
