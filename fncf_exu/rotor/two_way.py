@@ -18,11 +18,13 @@ import time
 import numpy as np
 import pymunk
 import pymunk.batch as batch
+from pymunk._chipmunk import lib as _lib
 
 from fncf_exu.coupling.contact_mapping import ContactMapper
-from fncf_exu.coupling.energy_audit import EnergyBooks, contact_dissipation, point_velocity
+from fncf_exu.coupling.energy_audit import EnergyBooks
 from fncf_exu.errors import SettingsError
 from fncf_exu.rotor.drum import (DEFAULT_ITERATIONS, ROTOR, _add_spheres, _add_wall, _new_space, _rotor_shapes)
+from fncf_exu.rotor import two_way_kernels as K
 from fncf_exu.rotor.mesher import paddle_frame
 
 COUPLINGS = ("rigid", "one-way", "two-way")
@@ -79,7 +81,8 @@ class CoupledDrum:
     friction) of the rotor's shapes (pymunk multiplies them with the sphere's); None: as DrumDEM."""
 
     def __init__(self, settings, structure, mesh, geometry, positions, coupling="two-way", wall=True,
-                 iterations=DEFAULT_ITERATIONS, rotor_contact=None, velocities=None, neighbour_correction=True):
+                 iterations=DEFAULT_ITERATIONS, rotor_contact=None, velocities=None, neighbour_correction=True,
+                 books_every=1):
         if coupling not in COUPLINGS:
             raise SettingsError(f"unknown coupling {coupling!r}; choose one of {', '.join(COUPLINGS)}")
         if abs(structure.dt - settings.dem_dt) > 1e-12 * settings.dem_dt:
@@ -103,10 +106,7 @@ class CoupledDrum:
             for b, v in zip(self.spheres, np.asarray(velocities, float)):
                 b.velocity = (float(v[0]), float(v[1]))
         self.sphere_shapes = [next(iter(b.shapes)) for b in self.spheres]
-        self._sphere_ids = ids = np.array([b.id for b in self.spheres], dtype=np.int64)
         self._states = None         # the spheres' state after the last step, read in one batch call
-        self._sphere_order = np.argsort(ids)
-        self._sphere_ids_sorted = ids[self._sphere_order]
         for shape in self.sphere_shapes:
             shape.filter = pymunk.ShapeFilter(categories=FAR_BIT, mask=ALL_BITS)
         self.n = len(self.spheres)
@@ -125,6 +125,22 @@ class CoupledDrum:
         self.cross_term_energy = 0.0
         self.neighbour_correction = neighbour_correction
         self._j_last = np.zeros((self.n, 2))
+        if int(books_every) != books_every or books_every < 1:
+            raise SettingsError(f"books_every must be an integer >= 1, got {books_every!r}")
+        self.books_every = int(books_every)      # the books' record interval in steps (their sums run every step)
+        # buffers reused every step
+        self._geometry_arrays()
+        self._p_body = np.empty((self.n, 2))
+        self._near = np.zeros((self.n, self.pieces.n), dtype=np.bool_)
+        self._colour_new = np.full(self.n, -1)
+        self._place_out = np.empty((self.n, 14))
+        self._no_rows, self._no_placed = np.zeros(0, dtype=np.int64), np.zeros((0, 5))
+        self._no_contacts = np.zeros((0, 2))
+        self._points, self._impulses = np.empty((64, 2)), np.empty((64, 2))
+        self._sphere_of = np.empty(64, dtype=np.int64)
+        self._states_next = (np.empty((self.n, 2)), np.empty((self.n, 2)), np.empty(self.n))
+        self._body_buf, self._arb_buf = batch.Buffer(), batch.Buffer()
+        self._ids_n = -1
         self.wall_time = {"dem": 0.0, "coupling": 0.0, "structure": 0.0}
         self.last = {}
         self._ids = None
@@ -151,9 +167,9 @@ class CoupledDrum:
 
     def sphere_energy(self, states=None):
         pos, vel, omega = self.sphere_states() if states is None else states
-        ke = 0.5 * self.mass * float(np.sum(vel * vel)) + 0.5 * self.moment * float(np.sum(omega * omega))
-        pe = -self.mass * float(np.sum(pos @ self.gravity))
-        return ke, pe
+        return K.sphere_energy(np.ascontiguousarray(pos, dtype=float), np.ascontiguousarray(vel, dtype=float),
+                               np.ascontiguousarray(omega, dtype=float), float(self.mass), float(self.moment),
+                               float(self.gravity[0]), float(self.gravity[1]))
 
     def _record(self, states=None):
         s = self.structure
@@ -194,106 +210,105 @@ class CoupledDrum:
                 used[p].add(c)
         return colour
 
+    def _geometry_arrays(self):
+        """Contiguous copies of what the kernels read from the structure and the mapper (the structure's mode
+        shapes are fixed over a run; re-read if it swaps them)."""
+        s, mp = self.structure, self.mapper
+        self._modes_src = s.modes3
+        self._modes_n = np.ascontiguousarray(np.transpose(s.modes3, (1, 0, 2)))      # (nodes, m, 2)
+        self._low = np.ascontiguousarray(s.low, dtype=np.bool_)
+        self._low_idx = np.flatnonzero(self._low)
+        self._phi_max = np.max(np.linalg.norm(s.modes3, axis=2), axis=1)
+        self._edge = (np.ascontiguousarray(mp.a), np.ascontiguousarray(mp.e), np.ascontiguousarray(mp.e2),
+                      np.ascontiguousarray(mp.a + 0.5 * mp.e), mp._candidates)
+        pc = self.pieces
+        self._frames = (np.array([f[0] for f in pc.frames], float).reshape(-1, 2),
+                        np.array([f[1] for f in pc.frames], float).reshape(-1, 2))
+
     def _place_proxies(self, pos, vel):
         """Proxies for the spheres near the deformed rotor at the coming contact time (the structure is already
-        there); returns [(slot, sphere)] and the proxies' (cog, velocity, ω) just before the impulses."""
+        there); returns the proxies' body rows and (cog, velocity, ω) just before the impulses, (k, 5)."""
         s, dt = self.structure, self.dt
+        if s.modes3 is not self._modes_src:
+            self._geometry_arrays()
         theta, w = s.theta(), s.theta_dot()
-        R = _rot(theta)
-        predicted = pos + vel * dt                                  # pymunk moves the spheres first
-        p_body = predicted @ R                                      # Rᵀ x, row-wise
-        bound = float(np.sum(np.abs(s.q) * self._phi_max)) + 5e-4 + 2 * float(np.max(np.hypot(*vel.T), initial=0)) * dt
-        near = self.pieces.distances(p_body) < self.settings.sphere_radius + bound
-        colour = self._colours(near)
-        for i in np.flatnonzero((colour != self._colour)):
+        cth, sth = math.cos(theta), math.sin(theta)
+        q, v = np.ascontiguousarray(s.q, dtype=float), np.ascontiguousarray(s.v, dtype=float)
+        g, pc = self.geometry, self.pieces
+        near, colour = self._near, self._colour_new
+        bad = K.near_and_colour(pos, vel, dt, cth, sth, q, self._phi_max, float(g.hub_radius), self._frames[0],
+                                self._frames[1], 0.5 * (pc.s0 + g.paddle_radius), 0.5 * (g.paddle_radius - pc.s0),
+                                float(pc.hw), float(self.settings.sphere_radius), self._colour, N_COLOURS,
+                                self._p_body, near, colour)
+        if bad >= 0:
+            raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
+        for i in np.flatnonzero(colour != self._colour):
             c = colour[i]
             self.sphere_shapes[i].filter = pymunk.ShapeFilter(categories=FAR_BIT if c < 0 else 1 << int(c),
                                                               mask=ALL_BITS)
-        self._colour = colour
+        self._colour, self._colour_new = colour, self._colour
         active = np.flatnonzero(colour >= 0)
-        placed = []
-        if active.size:
-            edge, t_edge, p_star = self.mapper.project(p_body[active])
-            i_n, j_n = self.mapper.i[edge], self.mapper.j[edge]
-            phi = s.point_modes(i_n, j_n, t_edge)                   # (k, m, 2)
-            u = np.einsum("kmc,m->kc", phi, s.q)
-            du = np.einsum("kmc,m->kc", phi, s.v)
-            e = self.mapper.e[edge]
-            e2 = self.mapper.e2[edge]
-            rel_u = np.einsum("mkc,m->kc", s.modes3[:, j_n, :] - s.modes3[:, i_n, :], s.q)
-            rel_v = np.einsum("mkc,m->kc", s.modes3[:, j_n, :] - s.modes3[:, i_n, :], s.v)
-            beta = (e[:, 0] * rel_u[:, 1] - e[:, 1] * rel_u[:, 0]) / e2
-            beta_dot = (e[:, 0] * rel_v[:, 1] - e[:, 1] * rel_v[:, 0]) / e2
-            lam, vec = np.linalg.eigh(s.mobility(phi))               # ascending, body frame
-            l1 = np.maximum(lam[:, 0], MIN_MOBILITY)
-            l2 = np.maximum(lam[:, 1] - lam[:, 0], MIN_MOBILITY)
-            g_dt = self.gravity * dt
-            # the other contacts move this one's surface in the same step; separate proxies do not see that. Each
-            # proxy moves ½ Σ_j≠i W_ij J_j faster, J_j predicted by the last step's impulses (exact books when the
-            # impulses persist: ½ JᵀWJ in total, as one body would take them)
-            offset = np.zeros((active.size, 2))
-            if self.neighbour_correction and active.size > 1:
-                phi_low = phi[:, s.low, :]
-                a = np.einsum("kmc,kc->km", phi_low, self._j_last[active] @ R)
-                offset = OFFSET_FACTOR * np.einsum("kmc,km->kc", phi_low, a.sum(axis=0) - a) @ R.T
-            # all proxies at once (body frame → world by rows @ R.T); same algebra as one at a time
-            cog_local = p_star + LEVER * vec[:, :, 0]
-            alpha = theta + beta
-            ca, sa = np.cos(alpha), np.sin(alpha)
-            x_def = p_star + u
-            x_star = x_def @ R.T                                     # world contact points on the deformed boundary
-            v_star = (w * np.column_stack([-x_def[:, 1], x_def[:, 0]]) + du) @ R.T + offset
-            omega_p = w + beta_dot
-            d = cog_local - p_star
-            r = np.column_stack([ca * d[:, 0] - sa * d[:, 1], sa * d[:, 0] + ca * d[:, 1]])
-            cog = x_star + r
-            v_cog = v_star + omega_p[:, None] * np.column_stack([-r[:, 1], r[:, 0]])
-            v_set = v_cog - g_dt                                     # pymunk adds g·dt before the impulses
-            a_set = alpha - omega_p * dt                             # ... and moves first
-            c_set = cog - v_set * dt
-            cs, ss = np.cos(a_set), np.sin(a_set)
-            origin = c_set - np.column_stack([cs * cog_local[:, 0] - ss * cog_local[:, 1],
-                                              ss * cog_local[:, 0] + cs * cog_local[:, 1]])
-            mass, moment = 1.0 / l1, LEVER * LEVER / l2
-            # a sphere keeps its proxy body while it stays near: pymunk then warm-starts the contact as it does
-            # against one kinematic rotor (new bodies every step would start every contact cold)
-            for i in [i for i in self._slot_of if colour[i] < 0]:
-                self._free.append(self._slot_of.pop(i))
-            for i in active:
-                if int(i) not in self._slot_of:
-                    self._free.sort()
-                    self._slot_of[int(i)] = self._free.pop(0) if self._free else len(self._slot_of)
-            for k, i in enumerate(active):
-                n = self._slot_of[int(i)]
-                body, shapes = self._proxy(n)
-                pieces = tuple(np.flatnonzero(near[i]))
-                state = (int(i), int(colour[i]), pieces)
-                if self._slot_state[n] != state:
-                    for piece, shape in enumerate(shapes):
-                        shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT,
-                                                          mask=(1 << int(colour[i])) if piece in pieces else 0)
-                    self._slot_state[n] = state
-                body.mass = float(mass[k])
-                body.moment = float(moment[k])
-                body.center_of_gravity = (float(cog_local[k, 0]), float(cog_local[k, 1]))
-                body.angle = float(a_set[k])
-                body.position = (float(origin[k, 0]), float(origin[k, 1]))
-                body.velocity = (float(v_set[k, 0]), float(v_set[k, 1]))
-                body.angular_velocity = float(omega_p[k])
-                placed.append((n, int(i), cog[k], v_cog[k], float(omega_p[k])))
-        used = {n for n, *_ in placed}
+        # a sphere keeps its proxy body while it stays near: pymunk then warm-starts the contact as it does
+        # against one kinematic rotor (new bodies every step would start every contact cold)
+        for i in [i for i in self._slot_of if colour[i] < 0]:
+            self._free.append(self._slot_of.pop(i))
+        slots = []
+        for i in active.tolist():
+            n = self._slot_of.get(i)
+            if n is None:
+                self._free.sort()
+                n = self._slot_of[i] = self._free.pop(0) if self._free else len(self._slot_of)
+            slots.append(n)
+        used = set(slots)
         for n in range(len(self.proxies)):
             if n not in used and self._slot_state[n] is not None:
                 for shape in self.proxies[n][1]:
                     shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT, mask=0)
                 self._slot_state[n] = None
-        return placed
+        if not active.size:
+            return self._no_rows, self._no_placed
+        out = self._place_out[:active.size]
+        ei, ej = self.mapper.i, self.mapper.j
+        a, e, e2, mid, n_cand = self._edge
+        K.place(self._p_body, active, theta, w, cth, sth, q, v, self._modes_n, self._low_idx, ei, ej, a, e, e2, mid,
+                n_cand, self._j_last, self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, float(self.gravity[0]),
+                float(self.gravity[1]), MIN_MOBILITY, out)
+        lib = _lib
+        for k, (i, n) in enumerate(zip(active.tolist(), slots)):
+            body, shapes = self._proxy(n)
+            state = (i, int(colour[i]), near[i].tobytes())
+            if self._slot_state[n] != state:
+                for piece, shape in enumerate(shapes):
+                    shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT,
+                                                      mask=(1 << int(colour[i])) if near[i, piece] else 0)
+                self._slot_state[n] = state
+            o = out[k].tolist()
+            cp = body._body             # the setters' own C calls, in their order, without the Python wrappers
+            lib.cpBodySetMass(cp, o[0])
+            lib.cpBodySetMoment(cp, o[1])
+            lib.cpBodySetCenterOfGravity(cp, (o[2], o[3]))
+            lib.cpBodySetAngle(cp, o[4])
+            lib.cpBodySetPosition(cp, (o[5], o[6]))
+            lib.cpBodySetVelocity(cp, (o[7], o[8]))
+            lib.cpBodySetAngularVelocity(cp, o[9])
+        self._refresh_rows()
+        rows = self._proxy_row[np.array(slots)]
+        return rows, out[:, [10, 11, 12, 13, 9]]
 
-    @property
-    def _phi_max(self):
-        if not hasattr(self, "_phi_max_cache"):
-            self._phi_max_cache = np.max(np.linalg.norm(self.structure.modes3, axis=2), axis=1)
-        return self._phi_max_cache
+    def _refresh_rows(self):
+        """Body rows of pymunk's batch order (fixed while no body is added)."""
+        if self._ids is not None and self._ids_n == len(self.proxies):
+            return
+        buf = batch.Buffer()
+        batch.get_space_bodies(self.space, batch.BodyFields.BODY_ID, buf)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.int64).copy()
+        row = {int(x): r for r, x in enumerate(ids)}
+        self._ids, self._ids_n = ids, len(self.proxies)
+        self._ids_order = np.argsort(ids)
+        self._ids_sorted = np.ascontiguousarray(ids[self._ids_order])
+        self._sphere_row = np.array([row[b.id] for b in self.spheres], dtype=np.int64)
+        self._proxy_row = np.array([row[b.id] for b, _ in self.proxies], dtype=np.int64)
+        self._rotor_row = row[self.rotor.id] if self.rotor is not None else -1
 
     # ------------------------------------------------------------------ stepping
 
@@ -301,13 +316,15 @@ class CoupledDrum:
         """One DEM step [t, t + dt]; returns the step's rotor contacts (world points, impulses on the rotor)."""
         s, dt = self.structure, self.dt
         t0 = time.perf_counter()
-        pos, vel, omega = self._states if self._states is not None else self.sphere_states()
-        placed = []
+        if self._states is None:
+            self._states = tuple(np.ascontiguousarray(x) for x in self.sphere_states())
+        pos, vel, omega = self._states
+        rows, placed = self._no_rows, self._no_placed
         if self.coupling == "two-way":
             s.advance()
             t1 = time.perf_counter()
             self.wall_time["structure"] += t1 - t0
-            placed = self._place_proxies(pos, vel)
+            rows, placed = self._place_proxies(pos, vel)
             t0 = time.perf_counter()
             self.wall_time["coupling"] += t0 - t1
         else:
@@ -318,80 +335,46 @@ class CoupledDrum:
         self.wall_time["dem"] += t1 - t0
         self.n_steps += 1
         # the step's contacts and velocities, in one call each
-        bodies = batch.Buffer()
+        self._refresh_rows()
+        bodies, arb = self._body_buf, self._arb_buf
+        bodies.clear()
+        arb.clear()
         batch.get_space_bodies(self.space, _BODY_FIELDS, bodies)
         ids = np.frombuffer(bodies.int_buf(), dtype=np.int64)
+        if not np.array_equal(ids, self._ids):
+            self._ids = None
+            self._refresh_rows()
         fb = np.frombuffer(bodies.float_buf(), dtype=float).reshape(ids.size, 5)
-        arb = batch.Buffer()
         batch.get_space_arbiters(self.space, _ARB_FIELDS, arb)
         ai = np.frombuffer(arb.int_buf(), dtype=np.int64).reshape(-1, 3)
         af = np.frombuffer(arb.float_buf(), dtype=float).reshape(-1, 10)
-        # pymunk lists arbiters in hash order (of ids that differ run to run): sort them by where they are, so
-        # every sum over contacts adds in the same order
-        arb_order = np.lexsort((af[:, 3], af[:, 2], af[:, 1], af[:, 0]))
-        ai, af = ai[arb_order], af[arb_order]
+        new_pos, new_vel, new_omega = self._states_next
         n_arb = ai.shape[0]
-        # per body: cog, velocity and ω before and after the impulses (static body: all zero)
-        order = np.argsort(ids)
-        sid = ids[order]
-        nb = ids.size
-        cog = np.zeros((nb, 2)); v0 = np.zeros((nb, 2)); w0 = np.zeros(nb)
-        v1, w1 = fb[:, 2:4].copy(), fb[:, 4].copy()
-        cog[:] = fb[:, 0:2]
-        sphere_rows = np.searchsorted(sid, self._sphere_ids)
-        sphere_rows = order[sphere_rows]
-        v0[sphere_rows] = vel + self.gravity * dt
-        w0[sphere_rows] = omega
-        rotor_ids = set()
-        if self.rotor is not None:
-            r = order[np.searchsorted(sid, self.rotor.id)]
-            w0[r] = w1[r]
-            rotor_ids.add(self.rotor.id)
-        for n, i, c, vc, wp in placed:
-            r = order[np.searchsorted(sid, self.proxies[n][0].id)]
-            cog[r], v0[r], w0[r] = c, vc, wp
-            rotor_ids.add(self.proxies[n][0].id)
-        new_states = (fb[sphere_rows, 0:2].copy(), v1[sphere_rows], w1[sphere_rows])
-        points = impulses = np.zeros((0, 2))
-        if n_arb:
-            cnt = ai[:, 2]
-            p1 = 0.5 * (af[:, 2:4] + af[:, 4:6])
-            p2 = 0.5 * (af[:, 6:8] + af[:, 8:10])
-            point = np.where((cnt == 2)[:, None], 0.5 * (p1 + p2), p1)
-            keep = cnt > 0
-            ra = order[np.searchsorted(sid, ai[:, 0])]
-            rb = order[np.searchsorted(sid, ai[:, 1])]
-            va0 = point_velocity(v0[ra], w0[ra], cog[ra], point)
-            va1 = point_velocity(v1[ra], w1[ra], cog[ra], point)
-            vb0 = point_velocity(v0[rb], w0[rb], cog[rb], point)
-            vb1 = point_velocity(v1[rb], w1[rb], cog[rb], point)
-            J = af[:, 0:2]
-            self.dem_dissipation += contact_dissipation(J[keep], point[keep], va0[keep], va1[keep], vb0[keep],
-                                                        vb1[keep])
-            rid = np.fromiter(rotor_ids, dtype=np.int64, count=len(rotor_ids))
-            a_rot, b_rot = np.isin(ai[:, 0], rid), np.isin(ai[:, 1], rid)
-            rot = (a_rot | b_rot) & keep
-            if rot.any():
-                points = point[rot]
-                impulses = np.where(a_rot[rot][:, None], J[rot], -J[rot])      # on the rotor
-                other = np.where(a_rot[rot], ai[rot, 1], ai[rot, 0])             # the sphere's body id
-                new = np.zeros((self.n, 2))
-                np.add.at(new, self._sphere_order[np.searchsorted(self._sphere_ids_sorted, other)], impulses)
-                self._j_last += PREDICTOR_GAIN * (new - self._j_last)
-                if self.coupling == "rigid":
-                    v_rot = np.where(a_rot[rot][:, None], va0[rot], vb0[rot])
-                    self.rotor_work -= float(np.sum(impulses * v_rot))
-            else:
-                self._j_last *= 1.0 - PREDICTOR_GAIN
+        if self._points.shape[0] < n_arb:
+            self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
+            self._sphere_of = np.empty(2 * n_arb, dtype=np.int64)
+        gx, gy = float(self.gravity[0]), float(self.gravity[1])
+        n_rot, dissipation, rotor_work = K.contacts(
+            ids, fb, ai, af, self._ids_sorted, self._ids_order, self._sphere_row, vel, omega, gx, gy, dt, rows,
+            placed, self._rotor_row, new_pos, new_vel, new_omega, self._points, self._impulses, self._sphere_of)
+        self.dem_dissipation += dissipation
+        if n_rot:
+            points, impulses = self._points[:n_rot].copy(), self._impulses[:n_rot].copy()
+            if self.coupling == "rigid":
+                self.rotor_work += rotor_work
+        else:
+            points = impulses = self._no_contacts
+        K.predict(self._j_last, impulses, self._sphere_of, n_rot, PREDICTOR_GAIN)
         self._couple(points, impulses)
         self.wall_time["coupling"] += time.perf_counter() - t1
         if self.coupling == "one-way":
             t2 = time.perf_counter()
             s.advance()
             self.wall_time["structure"] += time.perf_counter() - t2
-        self.gravity_gain += 0.5 * self.n * self.mass * float(self.gravity @ self.gravity) * dt * dt
-        self._states = new_states
-        self._record(new_states)
+        self.gravity_gain += 0.5 * self.n * self.mass * (gx * gx + gy * gy) * dt * dt
+        self._states, self._states_next = self._states_next, self._states
+        if self.n_steps % self.books_every == 0:
+            self._record(self._states)
         self.last = {"points": points, "impulses": impulses}
         return points, impulses
 
@@ -401,22 +384,18 @@ class CoupledDrum:
         self.last_structure_impulse = np.zeros(2)
         if self.coupling == "rigid" or not len(points):
             return
+        if s.modes3 is not self._modes_src:
+            self._geometry_arrays()
         theta = s.theta() if self.coupling == "two-way" else s.theta(self.t)
-        R = _rot(theta)
-        p_b, j_b = points @ R, impulses @ R
-        nodes, nodal = self.mapper.map(p_b, j_b)
-        modal = s.modal_impulse(nodes, nodal)
-        moment = float(np.sum(points[:, 0] * impulses[:, 1] - points[:, 1] * impulses[:, 0]))
-        self.last_structure_impulse = R @ nodal.sum(axis=0)
+        a, e, e2, mid, n_cand = self._edge
+        modal = np.empty(self._low.size)
+        moment, jx, jy, cross = K.couple(points, impulses, math.cos(theta), math.sin(theta), a, e, e2, mid, n_cand,
+                                         self.mapper.i, self.mapper.j, self._modes_n, self._low, modal)
+        self.last_structure_impulse = np.array([jx, jy])
         if self.coupling == "two-way":
             # separate proxies do not see how one contact moves another: the energy of the cross terms of the
             # low modes' jump is what they miss (diagnostic, SPEC §13's untested "several spheres on one paddle")
-            if len(points) > 1:
-                per = np.einsum("mkc,kc->km", s.modes3[:, nodes, :], nodal)
-                half = per.shape[0] // 2
-                a = (per[:half] + per[half:])[:, s.low]
-                total = a.sum(axis=0)
-                self.cross_term_energy += 0.5 * float(total @ total - np.sum(a * a))
+            self.cross_term_energy += cross
             s.apply_impulse(modal, moment)
         else:
             s.apply_force(modal / self.dt, moment / self.dt)

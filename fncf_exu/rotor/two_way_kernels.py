@@ -1,0 +1,440 @@
+"""numba kernels of the two-way drum's per-step geometry and books (:mod:`fncf_exu.rotor.two_way`): which spheres
+are near the rotor and their colours, proxy placement on the deformed boundary, the step's contacts from pymunk's
+batch buffers, and the contact impulses onto the modal structure. Each replaces a chain of small numpy calls whose
+call overhead was most of the coupling's cost; the algebra is the numpy version's, term by term."""
+import math
+
+import numpy as np
+from numba import njit
+
+_EPS = np.finfo(np.float64).eps * 0.5          # LAPACK dlamch('E')
+
+
+@njit(cache=True)
+def eig2(a, b, c):
+    """Eigenvalues (ascending) and the first eigenvector of [[a, b], [b, c]], as LAPACK's dsyevd (numpy's eigh,
+    lower) gives them for 2×2 (dlaev2 in dsteqr, then the ascending sort): (l0, l1, v0x, v0y)."""
+    tst = abs(b)
+    if tst == 0.0 or tst <= math.sqrt(abs(a)) * math.sqrt(abs(c)) * _EPS:
+        if a <= c:
+            return a, c, 1.0, 0.0
+        return c, a, 0.0, 1.0
+    sm = a + c
+    df = a - c
+    adf = abs(df)
+    tb = b + b
+    ab = abs(tb)
+    if abs(a) > abs(c):
+        acmx, acmn = a, c
+    else:
+        acmx, acmn = c, a
+    if adf > ab:
+        rt = adf * math.sqrt(1.0 + (ab / adf) ** 2)
+    elif adf < ab:
+        rt = ab * math.sqrt(1.0 + (adf / ab) ** 2)
+    else:
+        rt = ab * math.sqrt(2.0)
+    if sm < 0.0:
+        rt1 = 0.5 * (sm - rt)
+        sgn1 = -1
+        rt2 = (acmx / rt1) * acmn - (b / rt1) * b
+    elif sm > 0.0:
+        rt1 = 0.5 * (sm + rt)
+        sgn1 = 1
+        rt2 = (acmx / rt1) * acmn - (b / rt1) * b
+    else:
+        rt1 = 0.5 * rt
+        rt2 = -0.5 * rt
+        sgn1 = 1
+    if df >= 0.0:
+        cs = df + rt
+        sgn2 = 1
+    else:
+        cs = df - rt
+        sgn2 = -1
+    if abs(cs) > ab:
+        ct = -tb / cs
+        sn1 = 1.0 / math.sqrt(1.0 + ct * ct)
+        cs1 = ct * sn1
+    elif ab == 0.0:
+        cs1, sn1 = 1.0, 0.0
+    else:
+        tn = -cs / tb
+        cs1 = 1.0 / math.sqrt(1.0 + tn * tn)
+        sn1 = tn * cs1
+    if sgn1 == sgn2:
+        tn = cs1
+        cs1 = -sn1
+        sn1 = tn
+    if rt2 < rt1:
+        return rt2, rt1, -sn1, cs1
+    return rt1, rt2, cs1, sn1
+
+
+@njit(cache=True)
+def near_and_colour(pos, vel, dt, cth, sth, q, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius, prev_colour,
+                    n_colours, p_body, near, colour):
+    """Fills p_body (n, 2, the predicted body-frame centres), near (n, pieces) and colour (n; -1 far); returns
+    -1, or the first sphere that finds no free colour."""
+    n, n_pieces = near.shape
+    vmax = 0.0
+    for i in range(n):
+        vmax = max(vmax, math.hypot(vel[i, 0], vel[i, 1]))
+    bound = 0.0
+    for k in range(q.shape[0]):
+        bound += abs(q[k]) * phi_max[k]
+    limit = radius + (bound + 5e-4 + 2 * vmax * dt)
+    used = np.zeros((n_pieces, n_colours), dtype=np.bool_)
+    for i in range(n):
+        px = pos[i, 0] + vel[i, 0] * dt               # pymunk moves the spheres first
+        py = pos[i, 1] + vel[i, 1] * dt
+        bx = px * cth + py * sth                      # Rᵀ x
+        by = -px * sth + py * cth
+        p_body[i, 0], p_body[i, 1] = bx, by
+        any_near = False
+        near[i, 0] = math.hypot(bx, by) - hub_radius < limit
+        any_near |= near[i, 0]
+        for k in range(n_pieces - 1):
+            qs = abs(bx * e_r[k, 0] + by * e_r[k, 1] - mid) - half
+            qt = abs(bx * e_t[k, 0] + by * e_t[k, 1]) - hw
+            d = math.hypot(max(qs, 0.0), max(qt, 0.0)) + min(max(qs, qt), 0.0)
+            near[i, k + 1] = d < limit
+            any_near |= near[i, k + 1]
+        colour[i] = -1
+        if not any_near:
+            continue
+        c = prev_colour[i]
+        if c >= 0:
+            for p in range(n_pieces):
+                if near[i, p] and used[p, c]:
+                    c = -1
+                    break
+        if c < 0:
+            for cc in range(n_colours):
+                free = True
+                for p in range(n_pieces):
+                    if near[i, p] and used[p, cc]:
+                        free = False
+                        break
+                if free:
+                    c = cc
+                    break
+        if c < 0:
+            return i
+        colour[i] = c
+        for p in range(n_pieces):
+            if near[i, p]:
+                used[p, c] = True
+    return -1
+
+
+@njit(cache=True)
+def nearest_edge(px, py, a, e, e2, midpoints, n_candidates):
+    """(edge, s) of the nearest boundary edge among the n_candidates with the nearest midpoints (ContactMapper)."""
+    n_e = a.shape[0]
+    cand = np.full(n_candidates, -1)
+    cd = np.full(n_candidates, np.inf)
+    for k in range(n_e):
+        dx = px - midpoints[k, 0]
+        dy = py - midpoints[k, 1]
+        d = dx * dx + dy * dy
+        if d < cd[n_candidates - 1]:
+            j = n_candidates - 1
+            while j > 0 and cd[j - 1] > d:
+                cd[j] = cd[j - 1]
+                cand[j] = cand[j - 1]
+                j -= 1
+            cd[j] = d
+            cand[j] = k
+    best, best_gap, best_s = -1, np.inf, 0.0
+    for j in range(n_candidates):
+        k = cand[j]
+        rx = px - a[k, 0]
+        ry = py - a[k, 1]
+        s = min(max((rx * e[k, 0] + ry * e[k, 1]) / e2[k], 0.0), 1.0)
+        gx = rx - s * e[k, 0]
+        gy = ry - s * e[k, 1]
+        g = gx * gx + gy * gy
+        if g < best_gap:
+            best, best_gap, best_s = k, g, s
+    return best, best_s
+
+
+@njit(cache=True)
+def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
+          n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out):
+    """Proxy states of the active spheres, rows of ``out`` (k, 12): mass, moment, cog_local (2), angle, origin (2),
+    velocity (2), ω, and the cog (2) and cog velocity (2) just before the impulses → out[:, 12:16]."""
+    k_n = active.shape[0]
+    m = q.shape[0]
+    n_low = low_idx.shape[0]
+    phi_low = np.empty((k_n, n_low, 2))
+    p_star = np.empty((k_n, 2))
+    u = np.empty((k_n, 2))
+    du = np.empty((k_n, 2))
+    beta = np.empty(k_n)
+    beta_dot = np.empty(k_n)
+    for r in range(k_n):
+        px, py = p_body[active[r], 0], p_body[active[r], 1]
+        edge, s = nearest_edge(px, py, a, e, e2, midpoints, n_candidates)
+        ni, nj = edge_i[edge], edge_j[edge]
+        p_star[r, 0] = a[edge, 0] + s * e[edge, 0]
+        p_star[r, 1] = a[edge, 1] + s * e[edge, 1]
+        ux = uy = dux = duy = rux = ruy = rvx = rvy = 0.0
+        for k in range(m):
+            fx = (1.0 - s) * modes_n[ni, k, 0] + s * modes_n[nj, k, 0]
+            fy = (1.0 - s) * modes_n[ni, k, 1] + s * modes_n[nj, k, 1]
+            ux += fx * q[k]
+            uy += fy * q[k]
+            dux += fx * v[k]
+            duy += fy * v[k]
+            dx = modes_n[nj, k, 0] - modes_n[ni, k, 0]
+            dy = modes_n[nj, k, 1] - modes_n[ni, k, 1]
+            rux += dx * q[k]
+            ruy += dy * q[k]
+            rvx += dx * v[k]
+            rvy += dy * v[k]
+        u[r, 0], u[r, 1], du[r, 0], du[r, 1] = ux, uy, dux, duy
+        beta[r] = (e[edge, 0] * ruy - e[edge, 1] * rux) / e2[edge]
+        beta_dot[r] = (e[edge, 0] * rvy - e[edge, 1] * rvx) / e2[edge]
+        for kk in range(n_low):
+            k = low_idx[kk]
+            phi_low[r, kk, 0] = (1.0 - s) * modes_n[ni, k, 0] + s * modes_n[nj, k, 0]
+            phi_low[r, kk, 1] = (1.0 - s) * modes_n[ni, k, 1] + s * modes_n[nj, k, 1]
+    # the other contacts move this one's surface in the same step (see two_way.OFFSET_FACTOR)
+    offset = np.zeros((k_n, 2))
+    if correction and k_n > 1:
+        am = np.empty((k_n, n_low))
+        total = np.zeros(n_low)
+        for r in range(k_n):
+            jx, jy = j_last[active[r], 0], j_last[active[r], 1]
+            jbx = jx * cth + jy * sth
+            jby = -jx * sth + jy * cth
+            for kk in range(n_low):
+                am[r, kk] = phi_low[r, kk, 0] * jbx + phi_low[r, kk, 1] * jby
+                total[kk] += am[r, kk]
+        for r in range(k_n):
+            ox = oy = 0.0
+            for kk in range(n_low):
+                t = total[kk] - am[r, kk]
+                ox += phi_low[r, kk, 0] * t
+                oy += phi_low[r, kk, 1] * t
+            ox *= offset_factor
+            oy *= offset_factor
+            offset[r, 0] = ox * cth - oy * sth
+            offset[r, 1] = ox * sth + oy * cth
+    for r in range(k_n):
+        m00 = m01 = m11 = 0.0
+        for kk in range(n_low):
+            fx, fy = phi_low[r, kk, 0], phi_low[r, kk, 1]
+            m00 += fx * fx
+            m01 += fx * fy
+            m11 += fy * fy
+        l0, l1, vx, vy = eig2(m00, m01, m11)
+        l1 = max(l1 - l0, min_mobility)
+        l0 = max(l0, min_mobility)
+        cl_x = p_star[r, 0] + lever * vx
+        cl_y = p_star[r, 1] + lever * vy
+        alpha = theta + beta[r]
+        ca, sa = math.cos(alpha), math.sin(alpha)
+        xdx = p_star[r, 0] + u[r, 0]
+        xdy = p_star[r, 1] + u[r, 1]
+        xsx = xdx * cth - xdy * sth                     # world contact point on the deformed boundary
+        xsy = xdx * sth + xdy * cth
+        vbx = w * -xdy + du[r, 0]
+        vby = w * xdx + du[r, 1]
+        vsx = vbx * cth - vby * sth + offset[r, 0]
+        vsy = vbx * sth + vby * cth + offset[r, 1]
+        omega_p = w + beta_dot[r]
+        dx = cl_x - p_star[r, 0]
+        dy = cl_y - p_star[r, 1]
+        rx = ca * dx - sa * dy
+        ry = sa * dx + ca * dy
+        cx, cy = xsx + rx, xsy + ry
+        vcx = vsx + omega_p * -ry
+        vcy = vsy + omega_p * rx
+        vsetx = vcx - gx * dt                           # pymunk adds g·dt before the impulses
+        vsety = vcy - gy * dt
+        a_set = alpha - omega_p * dt                    # ... and moves first
+        csx = cx - vsetx * dt
+        csy = cy - vsety * dt
+        cs, ss = math.cos(a_set), math.sin(a_set)
+        out[r, 0] = 1.0 / l0
+        out[r, 1] = lever * lever / l1
+        out[r, 2], out[r, 3] = cl_x, cl_y
+        out[r, 4] = a_set
+        out[r, 5] = csx - (cs * cl_x - ss * cl_y)
+        out[r, 6] = csy - (ss * cl_x + cs * cl_y)
+        out[r, 7], out[r, 8] = vsetx, vsety
+        out[r, 9] = omega_p
+        out[r, 10], out[r, 11] = cx, cy
+        out[r, 12], out[r, 13] = vcx, vcy
+
+
+@njit(cache=True)
+def _before(af, x, y):
+    """Arbiter row x sorts before row y (np.lexsort on columns 3, 2, 1, 0: column 0 first)."""
+    for c in range(4):
+        if af[x, c] < af[y, c]:
+            return True
+        if af[x, c] > af[y, c]:
+            return False
+    return False
+
+
+@njit(cache=True)
+def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy, dt, placed_row, placed,
+             rotor_row, pos_out, vel_out, omega_out, points, impulses, sphere_of):
+    """The step's contacts from pymunk's batch buffers (bodies: id; cog, velocity, ω; arbiters: body ids,
+    impulse on A, contact points). ``rows_sorted``/``order``: the bodies' ids sorted and their rows. Bodies before
+    the impulses: spheres v + g dt, the kinematic rotor (``rotor_row`` ≥ 0) ω after, proxies (rows
+    ``placed_row``) their placed cog / velocity / ω ``placed`` (k, 5), the rest at rest. Writes the spheres'
+    new states and the rotor contacts (world points, impulses on the rotor, the sphere); returns (number of
+    rotor contacts, DEM dissipation, the rotor's work on the spheres at its pre-impulse velocity)."""
+    nb = ids.shape[0]
+    cog = fb[:, 0:2].copy()
+    v0 = np.zeros((nb, 2))
+    w0 = np.zeros(nb)
+    is_rotor = np.zeros(nb, dtype=np.bool_)
+    sphere_index = np.full(nb, -1)
+    for i in range(sphere_row.shape[0]):
+        r = sphere_row[i]
+        v0[r, 0] = vel[i, 0] + gx * dt
+        v0[r, 1] = vel[i, 1] + gy * dt
+        w0[r] = omega[i]
+        sphere_index[r] = i
+    if rotor_row >= 0:
+        w0[rotor_row] = fb[rotor_row, 4]
+        is_rotor[rotor_row] = True
+    for k in range(placed_row.shape[0]):
+        r = placed_row[k]
+        cog[r, 0], cog[r, 1] = placed[k, 0], placed[k, 1]
+        v0[r, 0], v0[r, 1] = placed[k, 2], placed[k, 3]
+        w0[r] = placed[k, 4]
+        is_rotor[r] = True
+    for i in range(sphere_row.shape[0]):
+        r = sphere_row[i]
+        pos_out[i, 0], pos_out[i, 1] = fb[r, 0], fb[r, 1]
+        vel_out[i, 0], vel_out[i, 1] = fb[r, 2], fb[r, 3]
+        omega_out[i] = fb[r, 4]
+    n_arb = ai.shape[0]
+    # pymunk lists arbiters in hash order (of ids that differ run to run): sums go in the order of where they are
+    idx = np.arange(n_arb)
+    for x in range(1, n_arb):                         # stable insertion sort
+        y = idx[x]
+        j = x - 1
+        while j >= 0 and _before(af, y, idx[j]):
+            idx[j + 1] = idx[j]
+            j -= 1
+        idx[j + 1] = y
+    dissipation = 0.0
+    rotor_work = 0.0
+    n_rot = 0
+    for t in range(n_arb):
+        x = idx[t]
+        cnt = ai[x, 2]
+        if cnt <= 0:
+            continue
+        p1x = 0.5 * (af[x, 2] + af[x, 4])
+        p1y = 0.5 * (af[x, 3] + af[x, 5])
+        if cnt == 2:
+            px = 0.5 * (p1x + 0.5 * (af[x, 6] + af[x, 8]))
+            py = 0.5 * (p1y + 0.5 * (af[x, 7] + af[x, 9]))
+        else:
+            px, py = p1x, p1y
+        ra = order[np.searchsorted(rows_sorted, ai[x, 0])]
+        rb = order[np.searchsorted(rows_sorted, ai[x, 1])]
+        jx, jy = af[x, 0], af[x, 1]
+        # rigid-body point velocities before and after the impulses
+        rax, ray = px - cog[ra, 0], py - cog[ra, 1]
+        rbx, rby = px - cog[rb, 0], py - cog[rb, 1]
+        va0x, va0y = v0[ra, 0] - w0[ra] * ray, v0[ra, 1] + w0[ra] * rax
+        va1x, va1y = fb[ra, 2] - fb[ra, 4] * ray, fb[ra, 3] + fb[ra, 4] * rax
+        vb0x, vb0y = v0[rb, 0] - w0[rb] * rby, v0[rb, 1] + w0[rb] * rbx
+        vb1x, vb1y = fb[rb, 2] - fb[rb, 4] * rby, fb[rb, 3] + fb[rb, 4] * rbx
+        dvx = 0.5 * (va0x + va1x) - 0.5 * (vb0x + vb1x)
+        dvy = 0.5 * (va0y + va1y) - 0.5 * (vb0y + vb1y)
+        dissipation -= jx * dvx + jy * dvy
+        if is_rotor[ra] or is_rotor[rb]:
+            points[n_rot, 0], points[n_rot, 1] = px, py
+            if is_rotor[ra]:
+                impulses[n_rot, 0], impulses[n_rot, 1] = jx, jy
+                sphere_of[n_rot] = sphere_index[rb]
+                rotor_work -= jx * va0x + jy * va0y
+            else:
+                impulses[n_rot, 0], impulses[n_rot, 1] = -jx, -jy
+                sphere_of[n_rot] = sphere_index[ra]
+                rotor_work -= -jx * vb0x - jy * vb0y
+            n_rot += 1
+    return n_rot, dissipation, rotor_work
+
+
+@njit(cache=True)
+def predict(j_last, impulses, sphere_of, n_rot, gain):
+    """j_last ← j_last + gain (this step's rotor impulse per sphere − j_last)."""
+    new = np.zeros_like(j_last)
+    for k in range(n_rot):
+        i = sphere_of[k]
+        new[i, 0] += impulses[k, 0]
+        new[i, 1] += impulses[k, 1]
+    for i in range(j_last.shape[0]):
+        j_last[i, 0] += gain * (new[i, 0] - j_last[i, 0])
+        j_last[i, 1] += gain * (new[i, 1] - j_last[i, 1])
+
+
+@njit(cache=True)
+def couple(points, impulses, cth, sth, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low, modal):
+    """Rotor contact impulses (world) onto the boundary nodes as ContactMapper.map (force and moment conserved),
+    then Φᵀj into ``modal`` (m). Returns (world moment about the pin, the structure's received impulse (world x,
+    y), the cross-term energy of the low modes' jump between the contacts)."""
+    k_n = points.shape[0]
+    m = modal.shape[0]
+    modal[:] = 0.0
+    per = np.zeros((k_n, m))
+    moment = 0.0
+    sx = sy = 0.0
+    for r in range(k_n):
+        wx, wy = points[r, 0], points[r, 1]
+        fx0, fy0 = impulses[r, 0], impulses[r, 1]
+        moment += wx * fy0 - wy * fx0
+        px = wx * cth + wy * sth                       # body frame: x @ R
+        py = -wx * sth + wy * cth
+        fx = fx0 * cth + fy0 * sth
+        fy = -fx0 * sth + fy0 * cth
+        edge, s = nearest_edge(px, py, a, e, e2, midpoints, n_candidates)
+        ex, ey = e[edge, 0], e[edge, 1]
+        dx = px - (a[edge, 0] + s * ex)
+        dy = py - (a[edge, 1] + s * ey)
+        missing = dx * fy - dy * fx                    # (p − p*) × f
+        cx = missing / e2[edge] * -ey
+        cy = missing / e2[edge] * ex
+        fix, fiy = (1.0 - s) * fx - cx, (1.0 - s) * fy - cy
+        fjx, fjy = s * fx + cx, s * fy + cy
+        sx += fix + fjx
+        sy += fiy + fjy
+        ni, nj = edge_i[edge], edge_j[edge]
+        for k in range(m):
+            per[r, k] = (modes_n[ni, k, 0] * fix + modes_n[ni, k, 1] * fiy
+                         + modes_n[nj, k, 0] * fjx + modes_n[nj, k, 1] * fjy)
+            modal[k] += per[r, k]
+    cross = 0.0
+    if k_n > 1:
+        for k in range(m):
+            if low[k]:
+                sq = 0.0
+                for r in range(k_n):
+                    sq += per[r, k] * per[r, k]
+                cross += 0.5 * (modal[k] * modal[k] - sq)
+    return moment, cth * sx - sth * sy, sth * sx + cth * sy, cross
+
+
+@njit(cache=True)
+def sphere_energy(pos, vel, omega, mass, moment, gx, gy):
+    ke_t = 0.0
+    ke_r = 0.0
+    pe = 0.0
+    for i in range(pos.shape[0]):
+        ke_t += vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1]
+        ke_r += omega[i] * omega[i]
+        pe += pos[i, 0] * gx + pos[i, 1] * gy
+    return 0.5 * mass * ke_t + 0.5 * moment * ke_r, -mass * pe
