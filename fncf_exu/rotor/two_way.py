@@ -116,6 +116,9 @@ class CoupledDrum:
         self.proxies = []                       # [(body, shapes)]
         self._colour = np.full(self.n, -1)
         self._slot_state = []                   # per proxy: (sphere, colour, pieces) of its shape filters
+        # a proxy's pieces far from its sphere leave the space (pymunk would update and query them every step)
+        self.prune_shapes = True
+        self._in_space = []                     # per proxy and piece: the shape is in the space
         self._slot_of, self._free = {}, []      # sphere → its proxy slot; free slots
         self.n_steps = 0
         self.books = EnergyBooks()
@@ -132,8 +135,10 @@ class CoupledDrum:
         self._geometry_arrays()
         self._p_body = np.empty((self.n, 2))
         self._near = np.zeros((self.n, self.pieces.n), dtype=np.bool_)
+        self._near_new = np.zeros((self.n, self.pieces.n), dtype=np.bool_)
+        self._plan = None
         self._colour_new = np.full(self.n, -1)
-        self._place_out = np.empty((self.n, 14))
+        self._place_out = np.empty((self.n, 15))
         self._no_rows, self._no_placed = np.zeros(0, dtype=np.int64), np.zeros((0, 5))
         self._no_contacts = np.zeros((0, 2))
         self._points, self._impulses = np.empty((64, 2)), np.empty((64, 2))
@@ -141,7 +146,10 @@ class CoupledDrum:
         self._states_next = (np.empty((self.n, 2)), np.empty((self.n, 2)), np.empty(self.n))
         self._body_buf, self._arb_buf = batch.Buffer(), batch.Buffer()
         self._ids_n = -1
-        self.wall_time = {"dem": 0.0, "coupling": 0.0, "structure": 0.0}
+        # seconds: dem = pymunk's step; structure = its advance and impulses; coupling = proxies (placement) +
+        # contacts (reading the step, onto the structure) + books (the energy record)
+        self.wall_time = {"dem": 0.0, "coupling": 0.0, "structure": 0.0, "proxies": 0.0, "contacts": 0.0,
+                          "books": 0.0}
         self.last = {}
         self._ids = None
         self._record()
@@ -188,8 +196,9 @@ class CoupledDrum:
             shapes = self._shapes(body)
             for shape in shapes:
                 shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT, mask=0)
-            self.space.add(body, *shapes)
+            self.space.add(body, *([] if self.prune_shapes else shapes))
             self.proxies.append((body, shapes))
+            self._in_space.append([not self.prune_shapes] * len(shapes))
             self._slot_state.append(None)
             self._ids = None
         return self.proxies[k]
@@ -227,7 +236,7 @@ class CoupledDrum:
 
     def _place_proxies(self, pos, vel):
         """Proxies for the spheres near the deformed rotor at the coming contact time (the structure is already
-        there); returns the proxies' body rows and (cog, velocity, ω) just before the impulses, (k, 5)."""
+        there); returns the proxies' slots and (cog, velocity, ω) just before the impulses, (k, 5)."""
         s, dt = self.structure, self.dt
         if s.modes3 is not self._modes_src:
             self._geometry_arrays()
@@ -235,18 +244,46 @@ class CoupledDrum:
         cth, sth = math.cos(theta), math.sin(theta)
         q, v = np.ascontiguousarray(s.q, dtype=float), np.ascontiguousarray(s.v, dtype=float)
         g, pc = self.geometry, self.pieces
-        near, colour = self._near, self._colour_new
-        bad = K.near_and_colour(pos, vel, dt, cth, sth, q, self._phi_max, float(g.hub_radius), self._frames[0],
-                                self._frames[1], 0.5 * (pc.s0 + g.paddle_radius), 0.5 * (g.paddle_radius - pc.s0),
-                                float(pc.hw), float(self.settings.sphere_radius), self._colour, N_COLOURS,
-                                self._p_body, near, colour)
+        near, colour = self._near_new, self._colour_new
+        bad, dirty = K.near_and_colour(pos, vel, dt, cth, sth, q, self._phi_max, float(g.hub_radius),
+                                       self._frames[0], self._frames[1], 0.5 * (pc.s0 + g.paddle_radius),
+                                       0.5 * (g.paddle_radius - pc.s0), float(pc.hw),
+                                       float(self.settings.sphere_radius), self._colour, self._near, N_COLOURS,
+                                       self._p_body, near, colour)
         if bad >= 0:
             raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
+        if dirty or self._plan is None:
+            self._replan(colour, near)
+        self._colour, self._colour_new = colour, self._colour
+        self._near, self._near_new = near, self._near
+        active, bodies, slots = self._plan
+        if not active.size:
+            return self._no_rows, self._no_placed
+        out = self._place_out[:active.size]
+        ei, ej = self.mapper.i, self.mapper.j
+        a, e, e2, mid, n_cand = self._edge
+        K.place(self._p_body, active, theta, w, cth, sth, q, v, self._modes_n, self._low_idx, ei, ej, a, e, e2, mid,
+                n_cand, self._j_last, self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, float(self.gravity[0]),
+                float(self.gravity[1]), MIN_MOBILITY, out)
+        # the setters' own C calls, in their order, without pymunk's Python wrappers
+        lib = _lib
+        for cp, o in zip(bodies, out.tolist()):
+            lib.cpBodySetMass(cp, o[0])
+            lib.cpBodySetMoment(cp, o[1])
+            lib.cpBodySetCenterOfGravity(cp, (o[2], o[3]))
+            lib.cpBodySetAngle(cp, o[4])
+            lib.cpBodySetPosition(cp, (o[5], o[6]))
+            lib.cpBodySetVelocity(cp, (o[7], o[8]))
+            lib.cpBodySetAngularVelocity(cp, o[9])
+        return slots, out[:, 10:15]
+
+    def _replan(self, colour, near):
+        """Shape filters and proxy slots after a sphere's colour or near pieces changed: the plan (active spheres,
+        their proxies' C bodies, their body rows)."""
         for i in np.flatnonzero(colour != self._colour):
             c = colour[i]
             self.sphere_shapes[i].filter = pymunk.ShapeFilter(categories=FAR_BIT if c < 0 else 1 << int(c),
                                                               mask=ALL_BITS)
-        self._colour, self._colour_new = colour, self._colour
         active = np.flatnonzero(colour >= 0)
         # a sphere keeps its proxy body while it stays near: pymunk then warm-starts the contact as it does
         # against one kinematic rotor (new bodies every step would start every contact cold)
@@ -262,38 +299,29 @@ class CoupledDrum:
         used = set(slots)
         for n in range(len(self.proxies)):
             if n not in used and self._slot_state[n] is not None:
-                for shape in self.proxies[n][1]:
-                    shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT, mask=0)
+                for piece in range(len(self.proxies[n][1])):
+                    self._piece_filter(n, piece, 0)
                 self._slot_state[n] = None
-        if not active.size:
-            return self._no_rows, self._no_placed
-        out = self._place_out[:active.size]
-        ei, ej = self.mapper.i, self.mapper.j
-        a, e, e2, mid, n_cand = self._edge
-        K.place(self._p_body, active, theta, w, cth, sth, q, v, self._modes_n, self._low_idx, ei, ej, a, e, e2, mid,
-                n_cand, self._j_last, self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, float(self.gravity[0]),
-                float(self.gravity[1]), MIN_MOBILITY, out)
-        lib = _lib
-        for k, (i, n) in enumerate(zip(active.tolist(), slots)):
+        bodies = []
+        for i, n in zip(active.tolist(), slots):
             body, shapes = self._proxy(n)
             state = (i, int(colour[i]), near[i].tobytes())
             if self._slot_state[n] != state:
-                for piece, shape in enumerate(shapes):
-                    shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT,
-                                                      mask=(1 << int(colour[i])) if near[i, piece] else 0)
+                for piece in range(len(shapes)):
+                    self._piece_filter(n, piece, (1 << int(colour[i])) if near[i, piece] else 0)
                 self._slot_state[n] = state
-            o = out[k].tolist()
-            cp = body._body             # the setters' own C calls, in their order, without the Python wrappers
-            lib.cpBodySetMass(cp, o[0])
-            lib.cpBodySetMoment(cp, o[1])
-            lib.cpBodySetCenterOfGravity(cp, (o[2], o[3]))
-            lib.cpBodySetAngle(cp, o[4])
-            lib.cpBodySetPosition(cp, (o[5], o[6]))
-            lib.cpBodySetVelocity(cp, (o[7], o[8]))
-            lib.cpBodySetAngularVelocity(cp, o[9])
+            bodies.append(body._body)
         self._refresh_rows()
-        rows = self._proxy_row[np.array(slots)]
-        return rows, out[:, [10, 11, 12, 13, 9]]
+        self._plan = (active, bodies, np.array(slots, dtype=np.int64))
+
+    def _piece_filter(self, n, piece, mask):
+        """Proxy n's piece listens to the spheres of ``mask`` (0: none, and out of the space if pruning)."""
+        shape = self.proxies[n][1][piece]
+        if mask or not self.prune_shapes:
+            shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT, mask=mask)
+        if self.prune_shapes and bool(mask) != self._in_space[n][piece]:
+            (self.space.add if mask else self.space.remove)(shape)
+            self._in_space[n][piece] = bool(mask)
 
     def _refresh_rows(self):
         """Body rows of pymunk's batch order (fixed while no body is added)."""
@@ -314,25 +342,25 @@ class CoupledDrum:
 
     def step(self):
         """One DEM step [t, t + dt]; returns the step's rotor contacts (world points, impulses on the rotor)."""
-        s, dt = self.structure, self.dt
-        t0 = time.perf_counter()
+        s, dt, wt, clock = self.structure, self.dt, self.wall_time, time.perf_counter
+        t0 = clock()
         if self._states is None:
             self._states = tuple(np.ascontiguousarray(x) for x in self.sphere_states())
         pos, vel, omega = self._states
-        rows, placed = self._no_rows, self._no_placed
+        slots, placed = self._no_rows, self._no_placed
         if self.coupling == "two-way":
             s.advance()
-            t1 = time.perf_counter()
-            self.wall_time["structure"] += t1 - t0
-            rows, placed = self._place_proxies(pos, vel)
-            t0 = time.perf_counter()
-            self.wall_time["coupling"] += t0 - t1
+            t1 = clock()
+            wt["structure"] += t1 - t0
+            slots, placed = self._place_proxies(pos, vel)
+            t0 = clock()
+            wt["proxies"] += t0 - t1
         else:
             w_rotor = float(s.drive.angular_velocity(self.t + 0.5 * dt))
             self.rotor.angular_velocity = w_rotor
         self.space.step(dt)
-        t1 = time.perf_counter()
-        self.wall_time["dem"] += t1 - t0
+        t1 = clock()
+        wt["dem"] += t1 - t0
         self.n_steps += 1
         # the step's contacts and velocities, in one call each
         self._refresh_rows()
@@ -341,9 +369,10 @@ class CoupledDrum:
         arb.clear()
         batch.get_space_bodies(self.space, _BODY_FIELDS, bodies)
         ids = np.frombuffer(bodies.int_buf(), dtype=np.int64)
-        if not np.array_equal(ids, self._ids):
+        if not K.same(ids, self._ids):
             self._ids = None
             self._refresh_rows()
+        rows = self._proxy_row[slots]
         fb = np.frombuffer(bodies.float_buf(), dtype=float).reshape(ids.size, 5)
         batch.get_space_arbiters(self.space, _ARB_FIELDS, arb)
         ai = np.frombuffer(arb.int_buf(), dtype=np.int64).reshape(-1, 3)
@@ -365,25 +394,31 @@ class CoupledDrum:
         else:
             points = impulses = self._no_contacts
         K.predict(self._j_last, impulses, self._sphere_of, n_rot, PREDICTOR_GAIN)
-        self._couple(points, impulses)
-        self.wall_time["coupling"] += time.perf_counter() - t1
+        t_impulse = self._couple(points, impulses)
+        t2 = clock()
+        wt["contacts"] += t2 - t1 - t_impulse
+        wt["structure"] += t_impulse
         if self.coupling == "one-way":
-            t2 = time.perf_counter()
             s.advance()
-            self.wall_time["structure"] += time.perf_counter() - t2
+            t3 = clock()
+            wt["structure"] += t3 - t2
+            t2 = t3
         self.gravity_gain += 0.5 * self.n * self.mass * (gx * gx + gy * gy) * dt * dt
         self._states, self._states_next = self._states_next, self._states
         if self.n_steps % self.books_every == 0:
             self._record(self._states)
         self.last = {"points": points, "impulses": impulses}
+        wt["books"] += clock() - t2
+        wt["coupling"] = wt["proxies"] + wt["contacts"] + wt["books"]
         return points, impulses
 
     def _couple(self, points, impulses):
-        """Rotor contact impulses (world) onto the structure; books the received impulse (world)."""
+        """Rotor contact impulses (world) onto the structure; books the received impulse (world). Returns the
+        seconds spent in the structure's impulse call."""
         s = self.structure
         self.last_structure_impulse = np.zeros(2)
         if self.coupling == "rigid" or not len(points):
-            return
+            return 0.0
         if s.modes3 is not self._modes_src:
             self._geometry_arrays()
         theta = s.theta() if self.coupling == "two-way" else s.theta(self.t)
@@ -392,6 +427,7 @@ class CoupledDrum:
         moment, jx, jy, cross = K.couple(points, impulses, math.cos(theta), math.sin(theta), a, e, e2, mid, n_cand,
                                          self.mapper.i, self.mapper.j, self._modes_n, self._low, modal)
         self.last_structure_impulse = np.array([jx, jy])
+        t0 = time.perf_counter()
         if self.coupling == "two-way":
             # separate proxies do not see how one contact moves another: the energy of the cross terms of the
             # low modes' jump is what they miss (diagnostic, SPEC §13's untested "several spheres on one paddle")
@@ -399,6 +435,7 @@ class CoupledDrum:
             s.apply_impulse(modal, moment)
         else:
             s.apply_force(modal / self.dt, moment / self.dt)
+        return time.perf_counter() - t0
 
     def run(self, t_end, every=1, callback=None):
         n_end = int(round(t_end / self.dt))

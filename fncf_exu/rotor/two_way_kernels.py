@@ -73,9 +73,10 @@ def eig2(a, b, c):
 
 @njit(cache=True)
 def near_and_colour(pos, vel, dt, cth, sth, q, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius, prev_colour,
-                    n_colours, p_body, near, colour):
+                    prev_near, n_colours, p_body, near, colour):
     """Fills p_body (n, 2, the predicted body-frame centres), near (n, pieces) and colour (n; -1 far); returns
-    -1, or the first sphere that finds no free colour."""
+    (-1, or the first sphere that finds no free colour; the number of spheres whose colour or near pieces
+    changed)."""
     n, n_pieces = near.shape
     vmax = 0.0
     for i in range(n):
@@ -120,12 +121,29 @@ def near_and_colour(pos, vel, dt, cth, sth, q, phi_max, hub_radius, e_r, e_t, mi
                     c = cc
                     break
         if c < 0:
-            return i
+            return i, 0
         colour[i] = c
         for p in range(n_pieces):
             if near[i, p]:
                 used[p, c] = True
-    return -1
+    dirty = 0
+    for i in range(n):
+        changed = colour[i] != prev_colour[i]
+        if not changed and colour[i] >= 0:
+            for p in range(n_pieces):
+                changed |= near[i, p] != prev_near[i, p]
+        dirty += changed
+    return -1, dirty
+
+
+@njit(cache=True)
+def same(a, b):
+    if a.shape[0] != b.shape[0]:
+        return False
+    for i in range(a.shape[0]):
+        if a[i] != b[i]:
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -164,7 +182,7 @@ def nearest_edge(px, py, a, e, e2, midpoints, n_candidates):
 def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
           n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out):
     """Proxy states of the active spheres, rows of ``out`` (k, 12): mass, moment, cog_local (2), angle, origin (2),
-    velocity (2), ω, and the cog (2) and cog velocity (2) just before the impulses → out[:, 12:16]."""
+    velocity (2), ω, and the cog (2), cog velocity (2) and ω just before the impulses, out[:, 10:15]."""
     k_n = active.shape[0]
     m = q.shape[0]
     n_low = low_idx.shape[0]
@@ -269,17 +287,7 @@ def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, ed
         out[r, 9] = omega_p
         out[r, 10], out[r, 11] = cx, cy
         out[r, 12], out[r, 13] = vcx, vcy
-
-
-@njit(cache=True)
-def _before(af, x, y):
-    """Arbiter row x sorts before row y (np.lexsort on columns 3, 2, 1, 0: column 0 first)."""
-    for c in range(4):
-        if af[x, c] < af[y, c]:
-            return True
-        if af[x, c] > af[y, c]:
-            return False
-    return False
+        out[r, 14] = omega_p
 
 
 @njit(cache=True)
@@ -320,13 +328,11 @@ def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy
     n_arb = ai.shape[0]
     # pymunk lists arbiters in hash order (of ids that differ run to run): sums go in the order of where they are
     idx = np.arange(n_arb)
-    for x in range(1, n_arb):                         # stable insertion sort
-        y = idx[x]
-        j = x - 1
-        while j >= 0 and _before(af, y, idx[j]):
-            idx[j + 1] = idx[j]
-            j -= 1
-        idx[j + 1] = y
+    for c in range(3, -1, -1):                        # np.lexsort: stable sorts, the last key (column 0) last
+        key = np.empty(n_arb)
+        for t in range(n_arb):
+            key[t] = af[idx[t], c]
+        idx = idx[np.argsort(key, kind="mergesort")]
     dissipation = 0.0
     rotor_work = 0.0
     n_rot = 0
