@@ -42,13 +42,16 @@ def main(argv=None):
         rows.append({"pymunk_only_s": pymunk_only, "coupled_loop_s": summary["wall_time_s"],
                      "dem_s": summary["dem_wall_time_s"], "coupling_s": summary["coupling_wall_time_s"],
                      "structure_s": summary["structure_wall_time_s"], "command_s": command,
-                     "ratio": summary["wall_time_s"] / pymunk_only, "mean_active_modes": summary["mean_active_modes"]})
+                     "ratio": summary["wall_time_s"] / pymunk_only, "mean_active_modes": summary["mean_active_modes"],
+                     **{f"{k}_s": v for k, v in summary.get("coupling_split_s", {}).items()}})
         print(json.dumps(rows[-1]), file=sys.stderr)
     median = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    split = (f" (proxies {median['proxies_s']:.2f} + contacts {median['contacts_s']:.2f} + books {median['books_s']:.2f})"
+             if "proxies_s" in median else "")
     text = (f"rotor-drum --coupling {args.coupling}, {args.modes} modes, t_end {args.t_end:g} s, {args.repeats} alternating "
             f"repeats (medians): pymunk alone {median['pymunk_only_s']:.2f} s; coupled loop "
             f"{median['coupled_loop_s']:.2f} s = DEM with contact reading {median['dem_s']:.2f} s + coupling "
-            f"{median['coupling_s']:.2f} s + structure {median['structure_s']:.2f} s; ratio **{median['ratio']:.2f}×** "
+            f"{median['coupling_s']:.2f} s{split} + structure {median['structure_s']:.2f} s; ratio **{median['ratio']:.2f}×** "
             f"(all: {', '.join(format(r['ratio'], '.2f') for r in rows)}).\n")
     (out / ("drum_cost.md" if args.coupling == "one-way" else "drum_cost_two_way.md")).write_text(text)
     print(text)

@@ -9,6 +9,7 @@ import numpy as np
 from fncf_exu.rotor.mesher import PROBE_NODE
 
 COUPLINGS = ("rigid", "one-way", "two-way")
+BOOKS_EVERY = 10        # rotor-drum: energy books recorded every 10 DEM steps at least (1 ms); they sum every step
 
 
 def _model(options):
@@ -33,7 +34,7 @@ def run_sphere_impact(options, out_dir=None):
         runs[coupling] = {**impact_measures(s), "energy_audit": books,
                           "momentum_mismatch_max_n_s": momentum,
                           "sphere_impulse_peak_n_s": float(np.max(np.linalg.norm(s["sphere_rotor_impulse"], axis=1))),
-                          "wall_time_s": sum(drum.wall_time.values())}
+                          "wall_time_s": sum(drum.wall_time[k] for k in ("dem", "coupling", "structure"))}
         series[coupling] = (drum, s)
     drum, s = series[main]
     summary = {"scenario": "sphere-impact", "coupling": main, "modes": options.modes, "dem_dt_s": options.dem_dt,
@@ -101,31 +102,35 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     structure = ModalStructure(model, options.make_drive(), options.dem_dt, options.damping()[0])
     start = time.perf_counter()
     drum = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
-                       initial_sphere_positions(settings, geometry), options.coupling_mode())
+                       initial_sphere_positions(settings, geometry), options.coupling_mode(),
+                       books_every=max(every, BOOKS_EVERY))
     setup = time.perf_counter() - start
     rec = {"t": [], "probe_deflection": [], "delta": [], "force": [], "peak_force": [], "drive_torque": [],
            "support": []}
     frames = []
     next_frame = [0.0]
-    acc = {"impulse": np.zeros(2), "peak": 0.0, "drive": structure.drive_impulse}
+    acc = [0.0, 0.0, 0.0, structure.drive_impulse]       # impulse x, y, peak force, drive impulse at the last record
     n_total = int(round(options.t_end / options.dem_dt))
 
     def on_step(d):
-        pts, imp = d.last["points"], d.last["impulses"]
-        if len(imp):
-            acc["impulse"] += imp.sum(axis=0)
-            acc["peak"] = max(acc["peak"], float(np.max(np.linalg.norm(imp, axis=1))) / d.dt)
+        last = d.last
+        jx, jy = last["impulse_sum"]
+        acc[0] += jx
+        acc[1] += jy
+        acc[2] = max(acc[2], last["impulse_peak"] / d.dt)
         if d.n_steps % every:
             return
         h = every * d.dt
         rec["t"].append(d.t)
         rec["probe_deflection"].append(structure.node_deflection(PROBE_NODE))
         rec["delta"].append(structure.q.copy())
-        rec["force"].append(acc["impulse"] / h)
-        rec["peak_force"].append(acc["peak"])
-        rec["drive_torque"].append((structure.drive_impulse - acc["drive"]) / h)
-        acc.update(impulse=np.zeros(2), peak=0.0, drive=structure.drive_impulse)
+        rec["force"].append((acc[0] / h, acc[1] / h))
+        rec["peak_force"].append(acc[2])
+        drive = structure.drive_impulse
+        rec["drive_torque"].append((drive - acc[3]) / h)
+        acc[:] = [0.0, 0.0, 0.0, drive]
         if d.t >= next_frame[0] - 1e-12:
+            pts, imp = last["points"], last["impulses"]
             frames.append({"t": d.t, "step": len(rec["t"]) - 1, "spheres": d.sphere_states()[0].copy(),
                            "angle": structure.theta(), "points": pts.copy(), "forces": imp / d.dt if len(imp)
                            else np.zeros((0, 2))})
@@ -160,6 +165,8 @@ def run_drum_two_way(options, out_dir=None, progress=None):
         "energy_audit": audit, "wall_time_s": wall, "setup_time_s": setup,
         "dem_wall_time_s": drum.wall_time["dem"], "coupling_wall_time_s": drum.wall_time["coupling"],
         "structure_wall_time_s": drum.wall_time["structure"], "proxy_bodies": len(drum.proxies),
+        "coupling_split_s": {k: drum.wall_time[k] for k in ("proxies", "contacts", "books")},
+        "books_every_steps": drum.books_every,
         "mean_active_modes": float(m),
     }
     if out_dir is not None:

@@ -130,7 +130,8 @@ class CoupledDrum:
         self._j_last = np.zeros((self.n, 2))
         if int(books_every) != books_every or books_every < 1:
             raise SettingsError(f"books_every must be an integer >= 1, got {books_every!r}")
-        self.books_every = int(books_every)      # the books' record interval in steps (their sums run every step)
+        # the books' record interval in steps: their sums run every step; a record costs the structure's energies
+        self.books_every = int(books_every)
         # buffers reused every step
         self._geometry_arrays()
         self._p_body = np.empty((self.n, 2))
@@ -383,7 +384,7 @@ class CoupledDrum:
             self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
             self._sphere_of = np.empty(2 * n_arb, dtype=np.int64)
         gx, gy = float(self.gravity[0]), float(self.gravity[1])
-        n_rot, dissipation, rotor_work = K.contacts(
+        n_rot, dissipation, rotor_work, jsx, jsy, jmax = K.contacts(
             ids, fb, ai, af, self._ids_sorted, self._ids_order, self._sphere_row, vel, omega, gx, gy, dt, rows,
             placed, self._rotor_row, new_pos, new_vel, new_omega, self._points, self._impulses, self._sphere_of)
         self.dem_dissipation += dissipation
@@ -407,7 +408,8 @@ class CoupledDrum:
         self._states, self._states_next = self._states_next, self._states
         if self.n_steps % self.books_every == 0:
             self._record(self._states)
-        self.last = {"points": points, "impulses": impulses}
+        # the step's rotor contacts; their impulses' sum and largest norm (world, on the rotor)
+        self.last = {"points": points, "impulses": impulses, "impulse_sum": (jsx, jsy), "impulse_peak": jmax}
         wt["books"] += clock() - t2
         wt["coupling"] = wt["proxies"] + wt["contacts"] + wt["books"]
         return points, impulses
@@ -443,3 +445,5 @@ class CoupledDrum:
             self.step()
             if callback is not None and self.n_steps % every == 0:
                 callback(self)
+        if self.books.t and self.books.t[-1] != self.t:
+            self._record(self._states)             # the books end where the run ends

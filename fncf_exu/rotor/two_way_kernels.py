@@ -78,9 +78,10 @@ def near_and_colour(pos, vel, dt, cth, sth, q, phi_max, hub_radius, e_r, e_t, mi
     (-1, or the first sphere that finds no free colour; the number of spheres whose colour or near pieces
     changed)."""
     n, n_pieces = near.shape
-    vmax = 0.0
+    v2max = 0.0
     for i in range(n):
-        vmax = max(vmax, math.hypot(vel[i, 0], vel[i, 1]))
+        v2max = max(v2max, vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1])
+    vmax = math.sqrt(v2max)
     bound = 0.0
     for k in range(q.shape[0]):
         bound += abs(q[k]) * phi_max[k]
@@ -93,12 +94,14 @@ def near_and_colour(pos, vel, dt, cth, sth, q, phi_max, hub_radius, e_r, e_t, mi
         by = -px * sth + py * cth
         p_body[i, 0], p_body[i, 1] = bx, by
         any_near = False
-        near[i, 0] = math.hypot(bx, by) - hub_radius < limit
+        # (sqrt, not hypot: a proximity test with margin, and hypot is several times slower)
+        near[i, 0] = math.sqrt(bx * bx + by * by) - hub_radius < limit
         any_near |= near[i, 0]
         for k in range(n_pieces - 1):
             qs = abs(bx * e_r[k, 0] + by * e_r[k, 1] - mid) - half
             qt = abs(bx * e_t[k, 0] + by * e_t[k, 1]) - hw
-            d = math.hypot(max(qs, 0.0), max(qt, 0.0)) + min(max(qs, qt), 0.0)
+            qs0, qt0 = max(qs, 0.0), max(qt, 0.0)
+            d = math.sqrt(qs0 * qs0 + qt0 * qt0) + min(max(qs, qt), 0.0)
             near[i, k + 1] = d < limit
             any_near |= near[i, k + 1]
         colour[i] = -1
@@ -298,7 +301,8 @@ def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy
     the impulses: spheres v + g dt, the kinematic rotor (``rotor_row`` ≥ 0) ω after, proxies (rows
     ``placed_row``) their placed cog / velocity / ω ``placed`` (k, 5), the rest at rest. Writes the spheres'
     new states and the rotor contacts (world points, impulses on the rotor, the sphere); returns (number of
-    rotor contacts, DEM dissipation, the rotor's work on the spheres at its pre-impulse velocity)."""
+    rotor contacts, DEM dissipation, the rotor's work on the spheres at its pre-impulse velocity, the rotor
+    impulses' sum x, y and largest norm)."""
     nb = ids.shape[0]
     cog = fb[:, 0:2].copy()
     v0 = np.zeros((nb, 2))
@@ -336,6 +340,7 @@ def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy
     dissipation = 0.0
     rotor_work = 0.0
     n_rot = 0
+    jsx = jsy = jmax = 0.0
     for t in range(n_arb):
         x = idx[t]
         cnt = ai[x, 2]
@@ -371,8 +376,11 @@ def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy
                 impulses[n_rot, 0], impulses[n_rot, 1] = -jx, -jy
                 sphere_of[n_rot] = sphere_index[ra]
                 rotor_work -= -jx * vb0x - jy * vb0y
+            jsx += impulses[n_rot, 0]
+            jsy += impulses[n_rot, 1]
+            jmax = max(jmax, math.sqrt(jx * jx + jy * jy))
             n_rot += 1
-    return n_rot, dissipation, rotor_work
+    return n_rot, dissipation, rotor_work, jsx, jsy, jmax
 
 
 @njit(cache=True)
