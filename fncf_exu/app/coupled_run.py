@@ -166,7 +166,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
         "dem_wall_time_s": drum.wall_time["dem"], "coupling_wall_time_s": drum.wall_time["coupling"],
         "structure_wall_time_s": drum.wall_time["structure"], "proxy_bodies": len(drum.proxies),
         "coupling_split_s": {k: drum.wall_time[k] for k in ("proxies", "contacts", "books")},
-        "books_every_steps": drum.books_every,
+        "books_every_steps": drum.books_every, "mean_placed_proxies": drum.proxy_steps / max(drum.n_steps, 1),
         "mean_active_modes": float(m),
     }
     if out_dir is not None:

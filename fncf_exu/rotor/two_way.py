@@ -132,6 +132,7 @@ class CoupledDrum:
             raise SettingsError(f"books_every must be an integer >= 1, got {books_every!r}")
         # the books' record interval in steps: their sums run every step; a record costs the structure's energies
         self.books_every = int(books_every)
+        self.proxy_steps = 0                     # Σ over steps of the placed proxies (their mean: / n_steps)
         # buffers reused every step
         self._geometry_arrays()
         self._p_body = np.empty((self.n, 2))
@@ -147,6 +148,9 @@ class CoupledDrum:
         self._states_next = (np.empty((self.n, 2)), np.empty((self.n, 2)), np.empty(self.n))
         self._body_buf, self._arb_buf = batch.Buffer(), batch.Buffer()
         self._ids_n = -1
+        self._after_args = None                 # the after-step kernel's fixed arguments
+        g2 = float(self.gravity @ self.gravity)
+        self._gravity_step = 0.5 * self.n * self.mass * g2 * self.dt * self.dt
         # seconds: dem = pymunk's step; structure = its advance and impulses; coupling = proxies (placement) +
         # contacts (reading the step, onto the structure) + books (the energy record)
         self.wall_time = {"dem": 0.0, "coupling": 0.0, "structure": 0.0, "proxies": 0.0, "contacts": 0.0,
@@ -204,26 +208,11 @@ class CoupledDrum:
             self._ids = None
         return self.proxies[k]
 
-    def _colours(self, near):
-        """A category bit per candidate sphere, different from every other sphere near one of its pieces."""
-        colour = np.full(self.n, -1)
-        used = [set() for _ in range(self.pieces.n)]
-        for i in np.flatnonzero(near.any(axis=1)):
-            pieces = np.flatnonzero(near[i])
-            taken = set().union(*(used[p] for p in pieces))
-            c = self._colour[i] if self._colour[i] >= 0 and self._colour[i] not in taken else \
-                next((c for c in range(N_COLOURS) if c not in taken), None)
-            if c is None:
-                raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
-            colour[i] = c
-            for p in pieces:
-                used[p].add(c)
-        return colour
-
     def _geometry_arrays(self):
         """Contiguous copies of what the kernels read from the structure and the mapper (the structure's mode
         shapes are fixed over a run; re-read if it swaps them)."""
         s, mp = self.structure, self.mapper
+        self._after_args = None
         self._modes_src = s.modes3
         self._modes_n = np.ascontiguousarray(np.transpose(s.modes3, (1, 0, 2)))      # (nodes, m, 2)
         self._low = np.ascontiguousarray(s.low, dtype=np.bool_)
@@ -258,6 +247,7 @@ class CoupledDrum:
         self._colour, self._colour_new = colour, self._colour
         self._near, self._near_new = near, self._near
         active, bodies, slots = self._plan
+        self.proxy_steps += active.size
         if not active.size:
             return self._no_rows, self._no_placed
         out = self._place_out[:active.size]
@@ -338,6 +328,7 @@ class CoupledDrum:
         self._sphere_row = np.array([row[b.id] for b in self.spheres], dtype=np.int64)
         self._proxy_row = np.array([row[b.id] for b, _ in self.proxies], dtype=np.int64)
         self._rotor_row = row[self.rotor.id] if self.rotor is not None else -1
+        self._after_args = None
 
     # ------------------------------------------------------------------ stepping
 
@@ -378,24 +369,43 @@ class CoupledDrum:
         batch.get_space_arbiters(self.space, _ARB_FIELDS, arb)
         ai = np.frombuffer(arb.int_buf(), dtype=np.int64).reshape(-1, 3)
         af = np.frombuffer(arb.float_buf(), dtype=float).reshape(-1, 10)
-        new_pos, new_vel, new_omega = self._states_next
         n_arb = ai.shape[0]
         if self._points.shape[0] < n_arb:
             self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
             self._sphere_of = np.empty(2 * n_arb, dtype=np.int64)
-        gx, gy = float(self.gravity[0]), float(self.gravity[1])
-        n_rot, dissipation, rotor_work, jsx, jsy, jmax = K.contacts(
-            ids, fb, ai, af, self._ids_sorted, self._ids_order, self._sphere_row, vel, omega, gx, gy, dt, rows,
-            placed, self._rotor_row, new_pos, new_vel, new_omega, self._points, self._impulses, self._sphere_of)
+        load = self.coupling != "rigid"
+        if load and s.modes3 is not self._modes_src:
+            self._geometry_arrays()
+        if self._after_args is None:
+            self._after_args = (self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
+                                float(self.gravity[0]), float(self.gravity[1]), dt, PREDICTOR_GAIN, *self._edge,
+                                self.mapper.i, self.mapper.j, self._modes_n, self._low)
+        theta = s.theta() if self.coupling == "two-way" else s.theta(self.t) if load else 0.0
+        modal = np.empty(self._low.size)
+        points, impulses = self._points, self._impulses
+        n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
+            ids, fb, ai, af, vel, omega, rows, placed, *self._states_next, points, impulses, self._sphere_of,
+            self._j_last, modal, math.cos(theta), math.sin(theta), load, *self._after_args)
         self.dem_dissipation += dissipation
+        t_impulse = 0.0
+        self.last_structure_impulse = np.zeros(2)
         if n_rot:
-            points, impulses = self._points[:n_rot].copy(), self._impulses[:n_rot].copy()
-            if self.coupling == "rigid":
+            points, impulses = points[:n_rot].copy(), impulses[:n_rot].copy()
+            if not load:
                 self.rotor_work += rotor_work
+            else:
+                self.last_structure_impulse = np.array([sx, sy])
+                t_impulse = clock()
+                if self.coupling == "two-way":
+                    # separate proxies do not see how one contact moves another: the energy of the cross terms of
+                    # the low modes' jump is what they miss (diagnostic, SPEC §13's "several spheres on one paddle")
+                    self.cross_term_energy += cross
+                    s.apply_impulse(modal, moment)
+                else:
+                    s.apply_force(modal / dt, moment / dt)
+                t_impulse = clock() - t_impulse
         else:
             points = impulses = self._no_contacts
-        K.predict(self._j_last, impulses, self._sphere_of, n_rot, PREDICTOR_GAIN)
-        t_impulse = self._couple(points, impulses)
         t2 = clock()
         wt["contacts"] += t2 - t1 - t_impulse
         wt["structure"] += t_impulse
@@ -404,7 +414,7 @@ class CoupledDrum:
             t3 = clock()
             wt["structure"] += t3 - t2
             t2 = t3
-        self.gravity_gain += 0.5 * self.n * self.mass * (gx * gx + gy * gy) * dt * dt
+        self.gravity_gain += self._gravity_step
         self._states, self._states_next = self._states_next, self._states
         if self.n_steps % self.books_every == 0:
             self._record(self._states)
@@ -413,31 +423,6 @@ class CoupledDrum:
         wt["books"] += clock() - t2
         wt["coupling"] = wt["proxies"] + wt["contacts"] + wt["books"]
         return points, impulses
-
-    def _couple(self, points, impulses):
-        """Rotor contact impulses (world) onto the structure; books the received impulse (world). Returns the
-        seconds spent in the structure's impulse call."""
-        s = self.structure
-        self.last_structure_impulse = np.zeros(2)
-        if self.coupling == "rigid" or not len(points):
-            return 0.0
-        if s.modes3 is not self._modes_src:
-            self._geometry_arrays()
-        theta = s.theta() if self.coupling == "two-way" else s.theta(self.t)
-        a, e, e2, mid, n_cand = self._edge
-        modal = np.empty(self._low.size)
-        moment, jx, jy, cross = K.couple(points, impulses, math.cos(theta), math.sin(theta), a, e, e2, mid, n_cand,
-                                         self.mapper.i, self.mapper.j, self._modes_n, self._low, modal)
-        self.last_structure_impulse = np.array([jx, jy])
-        t0 = time.perf_counter()
-        if self.coupling == "two-way":
-            # separate proxies do not see how one contact moves another: the energy of the cross terms of the
-            # low modes' jump is what they miss (diagnostic, SPEC §13's untested "several spheres on one paddle")
-            self.cross_term_energy += cross
-            s.apply_impulse(modal, moment)
-        else:
-            s.apply_force(modal / self.dt, moment / self.dt)
-        return time.perf_counter() - t0
 
     def run(self, t_end, every=1, callback=None):
         n_end = int(round(t_end / self.dt))

@@ -452,3 +452,21 @@ def sphere_energy(pos, vel, omega, mass, moment, gx, gy):
         ke_r += omega[i] * omega[i]
         pe += pos[i, 0] * gx + pos[i, 1] * gy
     return 0.5 * mass * ke_t + 0.5 * moment * ke_r, -mass * pe
+
+
+@njit(cache=True)
+def after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel, new_omega, points, impulses,
+               sphere_of, j_last, modal, cth, sth, load, rows_sorted, order, sphere_row, rotor_row, gx, gy, dt, gain,
+               a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low):
+    """One call after pymunk's step: :func:`contacts`, :func:`predict` and, if ``load``, :func:`couple` at the
+    rotor angle (cth, sth). Returns (number of rotor contacts, DEM dissipation, rigid rotor work, rotor impulses'
+    sum x, y, largest norm, their moment about the pin, the structure's received impulse x, y, cross-term energy)."""
+    n_rot, dissipation, rotor_work, jsx, jsy, jmax = contacts(
+        ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy, dt, placed_row, placed, rotor_row,
+        new_pos, new_vel, new_omega, points, impulses, sphere_of)
+    predict(j_last, impulses, sphere_of, n_rot, gain)
+    moment = sx = sy = cross = 0.0
+    if load and n_rot:
+        moment, sx, sy, cross = couple(points[:n_rot], impulses[:n_rot], cth, sth, a, e, e2, midpoints,
+                                       n_candidates, edge_i, edge_j, modes_n, low, modal)
+    return n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross
