@@ -105,6 +105,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
                        initial_sphere_positions(settings, geometry), options.coupling_mode(),
                        books_every=max(every, BOOKS_EVERY))
     setup = time.perf_counter() - start
+    start = time.perf_counter()                   # wall_time_s: the loop (as pymunk alone's in tools/bench_drum.py)
     rec = {"t": [], "probe_deflection": [], "delta": [], "force": [], "peak_force": [], "drive_torque": [],
            "support": []}
     frames = []

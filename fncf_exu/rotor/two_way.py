@@ -10,7 +10,11 @@ pymunk space with a :class:`~fncf_exu.coupling.modal_structure.ModalStructure`, 
   Σ_k φ_k φ_kᵀ over the modes with ω_k·dt ≤ 1 (the frame is pinned and driven: no rigid terms). pymunk's impulse
   on the proxy is then applied to the structure: a velocity jump of those modes, a force over the next step on
   the others. Shape filters let each proxy touch only its own sphere (colours: a sphere's category bit differs
-  from every other sphere near the same rotor piece).
+  from every other sphere near the same rotor piece). Only a proxy's pieces near its sphere are in the space.
+
+Cost: the per-step geometry and books run in numba kernels (:mod:`fncf_exu.rotor.two_way_kernels`), pymunk is
+read with its batch API into reused buffers, and the proxies are set through the C setters pymunk's properties
+call; the structure is called once to advance and once for the step's impulses.
 """
 import math
 import time
@@ -111,13 +115,11 @@ class CoupledDrum:
             shape.filter = pymunk.ShapeFilter(categories=FAR_BIT, mask=ALL_BITS)
         self.n = len(self.spheres)
         self.mass, self.moment = settings.sphere_mass, settings.sphere_moment
-        self.mapper = ContactMapper(mesh.nodes, mesh.boundary_edges())
         self.pieces = RotorPieces(geometry)
         self.proxies = []                       # [(body, shapes)]
         self._colour = np.full(self.n, -1)
         self._slot_state = []                   # per proxy: (sphere, colour, pieces) of its shape filters
         # a proxy's pieces far from its sphere leave the space (pymunk would update and query them every step)
-        self.prune_shapes = True
         self._in_space = []                     # per proxy and piece: the shape is in the space
         self._slot_of, self._free = {}, []      # sphere → its proxy slot; free slots
         self.n_steps = 0
@@ -201,9 +203,9 @@ class CoupledDrum:
             shapes = self._shapes(body)
             for shape in shapes:
                 shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT, mask=0)
-            self.space.add(body, *([] if self.prune_shapes else shapes))
+            self.space.add(body)
             self.proxies.append((body, shapes))
-            self._in_space.append([not self.prune_shapes] * len(shapes))
+            self._in_space.append([False] * len(shapes))
             self._slot_state.append(None)
             self._ids = None
         return self.proxies[k]
@@ -306,11 +308,11 @@ class CoupledDrum:
         self._plan = (active, bodies, np.array(slots, dtype=np.int64))
 
     def _piece_filter(self, n, piece, mask):
-        """Proxy n's piece listens to the spheres of ``mask`` (0: none, and out of the space if pruning)."""
+        """Proxy n's piece listens to the spheres of ``mask``; with none it leaves the space."""
         shape = self.proxies[n][1][piece]
-        if mask or not self.prune_shapes:
+        if mask:
             shape.filter = pymunk.ShapeFilter(categories=PROXY_BIT, mask=mask)
-        if self.prune_shapes and bool(mask) != self._in_space[n][piece]:
+        if bool(mask) != self._in_space[n][piece]:
             (self.space.add if mask else self.space.remove)(shape)
             self._in_space[n][piece] = bool(mask)
 

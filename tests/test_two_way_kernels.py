@@ -1,0 +1,98 @@
+"""The two-way drum's numba kernels against the numpy / scipy / LAPACK code they replace (SPEC §13)."""
+import numpy as np
+import pytest
+
+from fncf_exu.coupling.contact_mapping import ContactMapper
+from fncf_exu.coupling.modal_structure import ModalStructure
+from fncf_exu.rotor import two_way_kernels as K
+from fncf_exu.rotor.impact import HeldDrive
+from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
+
+
+@pytest.fixture(scope="module")
+def mesh():
+    return rotor_mesh(RotorGeometry())
+
+
+def test_eig2_is_lapacks_2x2_eigh_with_its_eigenvector_signs():
+    """The proxy's lever arm follows the stiffest direction's eigenvector: its sign must be numpy's (dsyevd)."""
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(4000, 2, 2))
+    a = a + a.transpose(0, 2, 1)
+    a[:1000] = np.einsum("kij,klj->kil", a[:1000], a[:1000])          # positive semi-definite, as mobilities
+    a[1000:1200, 0, 1] = a[1000:1200, 1, 0] = 1e-30                     # nearly diagonal: LAPACK's split
+    a[1200:1300, 1, 1] = a[1200:1300, 0, 0]                             # equal diagonal
+    lam, vec = np.linalg.eigh(a)
+    got = np.array([K.eig2(m[0, 0], m[1, 0], m[1, 1]) for m in a])
+    scale = np.abs(lam).max(axis=1)
+    assert np.max(np.abs(got[:, :2] - lam) / scale[:, None]) < 1e-15
+    assert np.max(np.abs(got[:, 2:] - vec[:, :, 0])) < 1e-14          # same vector, same sign
+
+
+def test_nearest_edge_is_the_mappers_projection(mesh):
+    mapper = ContactMapper(mesh.nodes, mesh.boundary_edges())
+    rng = np.random.default_rng(4)
+    r = rng.uniform(0.0, 0.12, 3000)
+    phi = rng.uniform(0, 2 * np.pi, 3000)
+    p = np.column_stack([r * np.cos(phi), r * np.sin(phi)])
+    edge, s, _ = mapper.project(p)
+    mid = np.ascontiguousarray(mapper.a + 0.5 * mapper.e)
+    got = [K.nearest_edge(x, y, mapper.a, mapper.e, mapper.e2, mid, mapper._candidates) for x, y in p]
+    assert np.array_equal([g[0] for g in got], edge)
+    assert np.array_equal([g[1] for g in got], s)
+
+
+def test_couple_conserves_force_and_moment_and_is_the_mapped_modal_impulse(mesh, rotor10):
+    """Φᵀ j of the nodal impulses (ContactMapper.map, then ModalStructure.modal_impulse) and the received impulse
+    (= the sum of the contact impulses) at a rotated rotor."""
+    s = ModalStructure(rotor10, HeldDrive(0.7), 1e-4)
+    mapper = ContactMapper(mesh.nodes, mesh.boundary_edges())
+    rng = np.random.default_rng(5)
+    theta = 0.7
+    c, sn = np.cos(theta), np.sin(theta)
+    R = np.array([[c, -sn], [sn, c]])
+    body = mapper.a[rng.integers(0, len(mapper.a), 7)] + rng.normal(scale=2e-4, size=(7, 2))
+    points = body @ R.T
+    impulses = rng.normal(scale=1e-3, size=(7, 2))
+    nodes, nodal = mapper.map(points @ R, impulses @ R)
+    reference = s.modal_impulse(nodes, nodal)
+    modal = np.empty(s.m)
+    modes_n = np.ascontiguousarray(np.transpose(s.modes3, (1, 0, 2)))
+    moment, jx, jy, cross = K.couple(points, impulses, c, sn, mapper.a, mapper.e, mapper.e2,
+                                     np.ascontiguousarray(mapper.a + 0.5 * mapper.e), mapper._candidates, mapper.i,
+                                     mapper.j, modes_n, np.ascontiguousarray(s.low), modal)
+    assert np.allclose(modal, reference, rtol=0, atol=1e-14 * np.abs(reference).max())
+    assert np.allclose([jx, jy], impulses.sum(axis=0), rtol=0, atol=1e-15)
+    assert moment == pytest.approx(np.sum(points[:, 0] * impulses[:, 1] - points[:, 1] * impulses[:, 0]), rel=1e-13)
+    # cross terms: ½(|Σ a|² − Σ|a|²) over the low modes of the per-contact jumps a
+    per = np.einsum("mkc,kc->km", s.modes3[:, nodes, :], nodal)
+    a = (per[:7] + per[7:])[:, s.low]
+    assert cross == pytest.approx(0.5 * (a.sum(axis=0) @ a.sum(axis=0) - np.sum(a * a)), rel=1e-10)
+
+
+def test_contacts_sum_arbiters_in_lexsort_order_whatever_pymunks_hash_order():
+    """The same arbiters listed in two orders give bitwise the same books (determinism across runs)."""
+    rng = np.random.default_rng(6)
+    n_b, n_a = 6, 9
+    ids = np.array([50, 10, 40, 20, 60, 30], dtype=np.int64)
+    fb = rng.normal(size=(n_b, 5))
+    ai = np.column_stack([ids[rng.integers(0, 3, n_a)], ids[3 + rng.integers(0, 3, n_a)],
+                          rng.integers(1, 3, n_a)]).astype(np.int64)
+    af = rng.normal(size=(n_a, 10))
+    af[:3, :2] = 0.0                                                     # ties in the first keys
+    order = np.argsort(ids)
+    sphere_row = np.array([3, 4, 5], dtype=np.int64)
+    vel, omega = rng.normal(size=(3, 2)), rng.normal(size=3)
+    placed_row = np.array([0, 1], dtype=np.int64)
+    placed = rng.normal(size=(2, 5))
+
+    def run(perm):
+        out = [np.empty((3, 2)), np.empty((3, 2)), np.empty(3), np.empty((n_a, 2)), np.empty((n_a, 2)),
+               np.empty(n_a, dtype=np.int64)]
+        res = K.contacts(ids, fb, ai[perm], af[perm], ids[order], order, sphere_row, vel, omega, 0.0, -9.81, 1e-4,
+                         placed_row, placed, -1, *out)
+        return res, out
+    (r1, o1), (r2, o2) = run(np.arange(n_a)), run(rng.permutation(n_a))
+    assert r1 == r2 and r1[0] > 0
+    for x, y in zip(o1, o2):
+        assert np.array_equal(x[:r1[0]] if x.shape[0] == n_a else x, y[:r1[0]] if y.shape[0] == n_a else y)
