@@ -222,9 +222,14 @@ class CoupledDrum:
         self._phi_max = np.max(np.linalg.norm(s.modes3, axis=2), axis=1)
         self._edge = (np.ascontiguousarray(mp.a), np.ascontiguousarray(mp.e), np.ascontiguousarray(mp.e2),
                       np.ascontiguousarray(mp.a + 0.5 * mp.e), mp._candidates)
-        pc = self.pieces
+        pc, g = self.pieces, self.geometry
         self._frames = (np.array([f[0] for f in pc.frames], float).reshape(-1, 2),
                         np.array([f[1] for f in pc.frames], float).reshape(-1, 2))
+        # the kernels' fixed arguments
+        self._near_args = (self._phi_max, float(g.hub_radius), *self._frames, 0.5 * (pc.s0 + g.paddle_radius),
+                           0.5 * (g.paddle_radius - pc.s0), float(pc.hw), float(self.settings.sphere_radius))
+        self._place_args = (self._modes_n, self._low_idx, mp.i, mp.j, *self._edge)
+        self._g = (float(self.gravity[0]), float(self.gravity[1]))
 
     def _place_proxies(self, pos, vel):
         """Proxies for the spheres near the deformed rotor at the coming contact time (the structure is already
@@ -235,13 +240,9 @@ class CoupledDrum:
         theta, w = s.theta(), s.theta_dot()
         cth, sth = math.cos(theta), math.sin(theta)
         q, v = np.ascontiguousarray(s.q, dtype=float), np.ascontiguousarray(s.v, dtype=float)
-        g, pc = self.geometry, self.pieces
         near, colour = self._near_new, self._colour_new
-        bad, dirty = K.near_and_colour(pos, vel, dt, cth, sth, q, self._phi_max, float(g.hub_radius),
-                                       self._frames[0], self._frames[1], 0.5 * (pc.s0 + g.paddle_radius),
-                                       0.5 * (g.paddle_radius - pc.s0), float(pc.hw),
-                                       float(self.settings.sphere_radius), self._colour, self._near, N_COLOURS,
-                                       self._p_body, near, colour)
+        bad, dirty = K.near_and_colour(pos, vel, dt, cth, sth, q, *self._near_args, self._colour, self._near,
+                                       N_COLOURS, self._p_body, near, colour)
         if bad >= 0:
             raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
         if dirty or self._plan is None:
@@ -253,11 +254,8 @@ class CoupledDrum:
         if not active.size:
             return self._no_rows, self._no_placed
         out = self._place_out[:active.size]
-        ei, ej = self.mapper.i, self.mapper.j
-        a, e, e2, mid, n_cand = self._edge
-        K.place(self._p_body, active, theta, w, cth, sth, q, v, self._modes_n, self._low_idx, ei, ej, a, e, e2, mid,
-                n_cand, self._j_last, self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, float(self.gravity[0]),
-                float(self.gravity[1]), MIN_MOBILITY, out)
+        K.place(self._p_body, active, theta, w, cth, sth, q, v, *self._place_args, self._j_last,
+                self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
         # the setters' own C calls, in their order, without pymunk's Python wrappers
         lib = _lib
         for cp, o in zip(bodies, out.tolist()):
