@@ -84,7 +84,7 @@ def test_cli_rotor_drum_is_deterministic_and_seed_dependent(tmp_path):
     for name, seed in (("a", 0), ("b", 0), ("c", 1)):
         out = tmp_path / name
         assert main(["run", "rotor-drum", "--modes", "10", "--t-end", "0.22", "--seed", str(seed), "--no-rerun",
-                     "--out", str(out), "--quiet"]) == 0
+                     "--coupling", "one-way", "--out", str(out), "--quiet"]) == 0
         runs[name] = (np.load(out / "result.npz"), np.load(out / "contact_force.npz"),
                       json.loads((out / "summary.json").read_text()))
     a, b, c = runs["a"], runs["b"], runs["c"]

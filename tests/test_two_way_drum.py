@@ -2,16 +2,16 @@
 import numpy as np
 import pytest
 
-from fncf_exu.coupling.modal_structure import ModalStructure
+from fncf_exu.coupling.fncf_structure import FNCFStructure
 from fncf_exu.rotor.drive import RotorDrive
 from fncf_exu.rotor.drum import DrumSettings, initial_sphere_positions
 from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
 from fncf_exu.rotor.two_way import CoupledDrum
 
 
-def _drum(model, coupling="two-way", seed=0, drive=None):
+def _drum(model, coupling="two-way", seed=0, drive=None, t_end=1.0):
     settings, geometry = DrumSettings(seed=seed), RotorGeometry()
-    structure = ModalStructure(model, drive or RotorDrive(), settings.dem_dt, 0.02)
+    structure = FNCFStructure(model, drive or RotorDrive(), settings.dem_dt, 0.02, t_end=t_end)
     return CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
                        initial_sphere_positions(settings, geometry), coupling)
 
@@ -85,9 +85,12 @@ def test_cli_two_way_drum_writes_audit_scene_and_recording(tmp_path):
 def test_two_way_rejects_what_it_cannot_do(tmp_path):
     from fncf_exu.app.run import RunOptions
     from fncf_exu.errors import SettingsError
-    for bad in (dict(solver="exudyn-ffrf"), dict(basis="variable"), dict(checkpoint_every=0.01)):
-        with pytest.raises(SettingsError, match="two-way"):
-            RunOptions(scenario="rotor-drum", coupling="two-way", **bad).validate()
+    for bad, name in ((dict(solver="exudyn-ffrf"), "--solver exudyn-ffrf"),
+                      (dict(checkpoint_every=0.01), "--checkpoint-every 0.01")):
+        for coupling in ("two-way", None):            # two-way is rotor-drum's default
+            with pytest.raises(SettingsError, match=f"{name} does not work with --coupling two-way"):
+                RunOptions(scenario="rotor-drum", coupling=coupling, **bad).validate()
+    RunOptions(scenario="rotor-drum", basis="variable").validate()     # the FNCF body takes a variable basis
     with pytest.raises(SettingsError, match="rigid"):
         RunOptions(scenario="rotor-drum", coupling="rigid").validate()
 

@@ -22,7 +22,8 @@ def _err_lines(capsys):
 # ---- defect 1: rotor-drum resume -------------------------------------------------------------------------
 def test_drum_resume_after_an_interruption_equals_the_uninterrupted_run(tmp_path, monkeypatch, capsys):
     import fncf_exu.system as fs
-    args = ["run", "rotor-drum", "--modes", "10", "--t-end", "0.02", "--checkpoint-every", "0.01", "--no-rerun"]
+    args = ["run", "rotor-drum", "--coupling", "one-way", "--modes", "10", "--t-end", "0.02", "--checkpoint-every",
+            "0.01", "--no-rerun"]
     assert main(args + ["--out", str(tmp_path / "whole"), "--quiet"]) == 0
     real = fs.print_progress
     seen = {"dem_done": False}
@@ -214,7 +215,7 @@ def test_capped_exaggeration_is_reported_and_ffrf_drum_draws_the_scene(tmp_path,
     from fncf_exu.rotor.model import rotor_modal_model
     from fncf_exu.rotor.mesher import PROBE_NODE
     out = tmp_path / "ffrf"
-    assert main(["run", "rotor-drum", "--solver", "exudyn-ffrf", "--modes", "6", "--t-end", "0.02",
+    assert main(["run", "rotor-drum", "--coupling", "one-way", "--solver", "exudyn-ffrf", "--modes", "6", "--t-end", "0.02",
                  "--exaggeration", "1e6", "--no-rerun", "--out", str(out), "--quiet"]) == 0
     stdout = capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())

@@ -99,7 +99,8 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     settings = DrumSettings(dem_dt=options.dem_dt, seed=options.seed)
     geometry = RotorGeometry()
     every = substeps(options.dt, options.dem_dt)
-    structure = FNCFStructure(model, options.make_drive(), options.dem_dt, options.damping()[0], t_end=options.t_end)
+    structure = FNCFStructure(model, options.make_drive(), options.dem_dt, options.damping()[0], t_end=options.t_end,
+                              basis=options.make_basis() if options.basis == "variable" else None)
     start = time.perf_counter()
     drum = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
                        initial_sphere_positions(settings, geometry), options.coupling_mode(),

@@ -15,7 +15,7 @@ ROTOR_SCENARIOS = ("rotor-cyclic", "rotor-drum", "rotor-spin")
 SPIN_RAMP_S = 0.1     # rotor-spin: C² ramp from rest over this time, then constant
 SCENARIOS = ROTOR_SCENARIOS + ("pendulum-flexible", "slider-crank-flexible", "rotor-disc-3d", "sphere-impact")
 COUPLINGS = ("rigid", "one-way", "two-way")
-DEFAULT_COUPLING = {"rotor-drum": "one-way", "sphere-impact": "two-way"}
+DEFAULT_COUPLING = {"rotor-drum": "two-way", "sphere-impact": "two-way"}
 # Named materials (plane stress, SI: E [Pa], nu, rho [kg/m³], thickness [m]); polyamide is SPEC §1's rotor.
 MATERIALS = {"polyamide": (2.5e9, 0.39, 1140.0, 0.020), "steel": (210e9, 0.30, 7850.0, 0.020),
              "aluminium": (70e9, 0.33, 2700.0, 0.020)}
@@ -164,9 +164,10 @@ class RunOptions:
         if self.scenario == "rotor-drum" and self.coupling_mode() == "rigid":
             raise SettingsError("rotor-drum runs with --coupling one-way or two-way (rigid: sphere-impact)")
         if self.scenario == "rotor-drum" and self.coupling_mode() == "two-way" and (
-                self.solver != "fncf" or self.basis != "fixed" or self.checkpoint_every):
-            raise SettingsError("--coupling two-way steps its own modal body with the DEM: it takes --solver fncf, "
-                                "--basis fixed and no checkpoints (use --coupling one-way for those)")
+                self.solver != "fncf" or self.checkpoint_every):
+            bad = f"--solver {self.solver}" if self.solver != "fncf" else f"--checkpoint-every {self.checkpoint_every}"
+            raise SettingsError(f"{bad} does not work with --coupling two-way (the default for rotor-drum), which "
+                                f"steps the FNCF body with the DEM; add --coupling one-way (the replay) for it")
         inert = inert_options(self)
         if inert:
             raise SettingsError(inert_message(inert))
