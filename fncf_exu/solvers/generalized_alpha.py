@@ -62,6 +62,11 @@ class GeneralizedAlphaSettings:
     projectVelocityAcceleration: bool = True
     projectionRefinementSweeps: int = 2     # extra sweeps with the cached (stale, rotated) inverse
     projectMultipliers: bool = True         # also correct λ (M Δq̈ + C_qᵀ Δλ = 0)
+    # SPEC §10 free spin: the Newmark/α relations of each step act in a frame turning at the body's own spin W
+    # (from q, q̇ at the step start) on the rotating coordinate pairs; the state stays inertial. A pure spin is then
+    # a fixed point (no numerical loss of ω at ρ∞ < 1). Only where the frame rotation is free (no
+    # PrescribedRotation): driven systems take the landed path (W = 0) unchanged.
+    corotationalFrame: bool = False
 
     def validate(self):
         self.coefficients()
@@ -156,23 +161,30 @@ class GeneralizedAlpha:
         t1 = state.t + h if t1 is None else t1
         beta_p = (1 - am) / (bt * h * h * (1 - af))        # ∂a/∂q along the step
         gamma_p = gm / (bt * h)                             # ∂v/∂q
-        acc_base = (af * state.a - am * state.acc) / (1 - am)
-        q_base = state.q + h * state.v + h * h * (0.5 - bt) * state.acc
-        v_base = state.v + h * (1 - gm) * state.acc
         c_acc = (1 - af) / (1 - am)
+        W = self.corotational_rate(problem, state)
+        if W != 0.0:
+            q_base, v_base, acc_base, a = self._corotational_bases(problem, state, h, W)
+        else:
+            acc_base = (af * state.a - am * state.acc) / (1 - am)
+            q_base = state.q + h * state.v + h * h * (0.5 - bt) * state.acc
+            v_base = state.v + h * (1 - gm) * state.acc
+            a = state.a.copy()
 
-        a = state.a.copy()
         lam = state.lam.copy()
         nq = a.size
         if self.engine == "numba" and hasattr(problem, "kernel_data"):
             return self._step_compiled(problem, state, h, step_index, t1, a, lam, q_base, v_base, acc_base,
-                                       c_acc, beta_p)
+                                       c_acc, beta_p, W)
 
-        def unpack(a):
-            acc = acc_base + c_acc * a
-            return q_base + h * h * bt * acc, v_base + h * gm * acc, acc
+        def unpack(u):
+            """(q, q̇, acc, q̈) of the Newton unknown (q̈, or ÿ of the turning frame when W ≠ 0)."""
+            if W != 0.0:
+                return self._corotational_unpack(problem, u, q_base, v_base, acc_base, h, W, c_acc)
+            acc = acc_base + c_acc * u
+            return q_base + h * h * bt * acc, v_base + h * gm * acc, acc, u
 
-        q, v, acc = unpack(a)
+        q, v, acc, a_in = unpack(a)
         key = (problem.key, h)
         cached = self.cache.get(key) if self.newton.useModifiedNewton else None
         lu = None
@@ -183,7 +195,7 @@ class GeneralizedAlpha:
         err_prev = np.inf
         norms = []
         for iteration in range(1, self.newton.maxIterations + 1):
-            r = problem.residual(t1, q, a, lam, v)
+            r = problem.residual(t1, q, a_in, lam, v)
             g = problem.constraints(t1, q)
             rhs = -np.concatenate([r, beta_p * g])
             if not np.all(np.isfinite(rhs)):
@@ -200,9 +212,11 @@ class GeneralizedAlpha:
             phi = problem.frame_angle(q) - frame_angle
             dx = problem.rotate(la.lu_solve(lu, problem.rotate(rhs, -phi), check_finite=False), phi)
             da, dlam = dx[:nq], dx[nq:]
+            if W != 0.0:               # ∂q/∂ÿ ≈ h²βc R(Wh): the W = 0 matrix as a modified-Newton matrix
+                da = self._rotate_pairs(problem, da, -W * h)
             a = a + da
             lam = lam + dlam
-            q, v, acc = unpack(a)
+            q, v, acc, a_in = unpack(a)
             err = self._increment_error(da / beta_p, q, problem.group)
             norms.append((float(np.max(np.abs(r))), float(np.max(np.abs(g))), float(err)))
             self.stats.newton_iterations += 1
@@ -229,9 +243,63 @@ class GeneralizedAlpha:
                                  f"newton.constraintTolerance={self.newton.constraintTolerance:g} (the solution "
                                  f"is running away)", step_index, t1, norms, problem)
         self.stats.steps += 1
+        a = a_in
         if self.alpha_settings.projectVelocityAcceleration and problem.nc:
             v, a, acc, lam = self.project_state(problem, t1, q, v, a, acc, lam, c_acc)
         return State(t1, q, v, a, acc, lam, residual)
+
+    # ---- the co-rotational step (SPEC §10 free spin) ------------------------------------------------------
+    def corotational_rate(self, problem, state):
+        """W: the free frame's spin at the step start (0: the landed scheme, also for a driven frame)."""
+        if not (self.alpha_settings.corotationalFrame and getattr(problem, "free_frame", False)):
+            return 0.0
+        c, s = problem._rot
+        if c < 0:
+            return 0.0
+        q, v = state.q, state.v
+        return (q[c] * v[s] - q[s] * v[c]) / (q[c] * q[c] + q[s] * q[s])
+
+    @staticmethod
+    def _q_pairs(problem):
+        sel = (problem._px < problem.nq) & (problem._py < problem.nq)
+        return problem._px[sel], problem._py[sel]
+
+    def _rotate_pairs(self, problem, x, phi):
+        px, py = self._q_pairs(problem)
+        c, s = np.cos(phi), np.sin(phi)
+        out = x.copy()
+        out[px], out[py] = c * x[px] - s * x[py], s * x[px] + c * x[py]
+        return out
+
+    def _jw(self, problem, x, W):
+        """W J x on the pairs, J (x, y) = (−y, x); and W² P x (P: the pairs' identity)."""
+        px, py = self._q_pairs(problem)
+        j, p = np.zeros_like(x), np.zeros_like(x)
+        j[px], j[py] = -W * x[py], W * x[px]
+        p[px], p[py] = W * W * x[px], W * W * x[py]
+        return j, p
+
+    def _corotational_bases(self, problem, state, h, W):
+        """(q_base, v_base, acc_base, ÿ_n) in the frame turning at W, anchored at t_n: y = q, ẏ = q̇ − WJq,
+        ÿ = q̈ − 2WJẏ + W²y, acc alike."""
+        am, af, gm, bt = self.alpha_m, self.alpha_f, self.gamma, self.beta
+        y = state.q
+        yd = state.v - self._jw(problem, y, W)[0]
+        jyd, py_ = self._jw(problem, yd, W)[0], self._jw(problem, y, W)[1]
+        ydd = state.a - 2 * jyd + py_
+        accy = state.acc - 2 * jyd + py_
+        return (y + h * yd + h * h * (0.5 - bt) * accy, yd + h * (1 - gm) * accy, (af * ydd - am * accy) / (1 - am),
+                ydd)
+
+    def _corotational_unpack(self, problem, u, q_base, v_base, acc_base, h, W, c_acc):
+        """(q, q̇, acc, q̈), inertial, of u = ÿ_{n+1}: x = R(Wh) y, ẋ = R(ẏ + WJy), ẍ = R(ÿ + 2WJẏ − W²y)."""
+        acc1 = acc_base + c_acc * u
+        y1 = q_base + h * h * self.beta * acc1
+        yd1 = v_base + h * self.gamma * acc1
+        jy, py_ = self._jw(problem, y1, W)
+        jyd = self._jw(problem, yd1, W)[0]
+        R = lambda x: self._rotate_pairs(problem, x, W * h)     # noqa: E731
+        return R(y1), R(yd1 + jy), R(acc1 + 2 * jyd - py_), R(u + 2 * jyd - py_)
 
     def h_of(self, beta_p):
         """The step size of a β'."""
@@ -406,7 +474,8 @@ class GeneralizedAlpha:
         J[nq:, nq:] = 0.0
         return J
 
-    def _step_compiled(self, problem, state, h, step_index, t1, a, lam, q_base, v_base, acc_base, c_acc, beta_p):
+    def _step_compiled(self, problem, state, h, step_index, t1, a, lam, q_base, v_base, acc_base, c_acc, beta_p,
+                       W=0.0):
         """The Newton loop in one compiled call (fncf_exu.solvers.kernels); Python only refreshes the matrix."""
         from fncf_exu.solvers import kernels
         bt, gm = self.beta, self.gamma
@@ -419,7 +488,7 @@ class GeneralizedAlpha:
             Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact)
             ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
             floats = np.array([h, c_acc, bt, beta_p, gm, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                               nt.modifiedNewtonContractivity, gm / (bt * h), 0.1 * nt.constraintTolerance])
+                               nt.modifiedNewtonContractivity, gm / (bt * h), 0.1 * nt.constraintTolerance, W])
             status, iterations, norms = kernels.newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv,
                                                             problem.group, problem._px, problem._py, ints, floats,
                                                             kernels.active_functions(F),
@@ -435,15 +504,18 @@ class GeneralizedAlpha:
                 raise self._diverged(f"Newton did not converge in {nt.maxIterations} iterations",
                                      step_index, t1, [tuple(norms)], problem)
             exact = True                   # stale matrix: refresh at the current iterate
-        acc = acc_base + c_acc * a
         self.stats.steps += 1
-        q = q_base + h * h * bt * acc
+        if W != 0.0:
+            q, v, acc, a = self._corotational_unpack(problem, a, q_base, v_base, acc_base, h, W, c_acc)
+        else:
+            acc = acc_base + c_acc * a
+            q = q_base + h * h * bt * acc
+            v = v_base + h * gm * acc
         residual = kernels.constraint_max(q, F, P, lam.size)
         if not residual <= nt.constraintTolerance:
             raise self._diverged(f"converged increments but constraint residual {residual:.3e} > "
                                  f"newton.constraintTolerance={nt.constraintTolerance:g} (the solution is running "
                                  f"away)", step_index, t1, [tuple(norms)], problem)
-        v = v_base + h * gm * acc
         if self.alpha_settings.projectVelocityAcceleration and problem.nc:
             v, a, acc, lam = self.project_state(problem, t1, q, v, a, acc, lam, c_acc)
         return State(t1, q, v, a, acc, lam, residual)

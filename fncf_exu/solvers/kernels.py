@@ -694,12 +694,67 @@ def schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv):
 
 
 @njit(cache=True)
+def corotational_bases(q, v, a, acc, px, py, W, h, bt, gm, am, af, q_base, v_base, acc_base, u):
+    """The step's bases in the frame turning at W, anchored at t_n (SPEC §10 free spin): y = q, ẏ = q̇ − WJq,
+    ÿ = q̈ − 2WJẏ + W²y, acc alike on the q pairs (px < nq); u: the Newton guess ÿ_n."""
+    nq = q.size
+    for k in range(nq):
+        v_base[k] = v[k]
+        u[k] = a[k]
+        acc_base[k] = acc[k]
+    for t in range(px.size):
+        x, y = px[t], py[t]
+        if x >= nq or y >= nq:
+            continue
+        dx_, dy_ = v[x] + W * q[y], v[y] - W * q[x]
+        v_base[x], v_base[y] = dx_, dy_
+        u[x] = a[x] + 2 * W * dy_ + W * W * q[x]
+        u[y] = a[y] - 2 * W * dx_ + W * W * q[y]
+        acc_base[x] = acc[x] + 2 * W * dy_ + W * W * q[x]
+        acc_base[y] = acc[y] - 2 * W * dx_ + W * W * q[y]
+    for k in range(nq):
+        accy = acc_base[k]
+        q_base[k] = q[k] + h * v_base[k] + h * h * (0.5 - bt) * accy
+        v_base[k] = v_base[k] + h * (1 - gm) * accy
+        acc_base[k] = (af * u[k] - am * accy) / (1 - am)
+
+
+@njit(cache=True)
+def corotational_unpack(u, q_base, v_base, acc_base, px, py, W, h, bt, gm, c_acc, q, v, a, acc, with_acc):
+    """(q, q̇, q̈[, acc]) in the inertial frame from u = ÿ_{n+1}: the Newmark/α relations on y, then x = R(Wh) y,
+    ẋ = R(ẏ + WJy), ẍ = R(ÿ + 2WJẏ − W²y) on the pairs."""
+    nq = u.size
+    cph, sph = np.cos(W * h), np.sin(W * h)
+    for k in range(nq):
+        acc1 = acc_base[k] + c_acc * u[k]
+        q[k] = q_base[k] + h * h * bt * acc1
+        v[k] = v_base[k] + h * gm * acc1
+        a[k] = u[k]
+        if with_acc:
+            acc[k] = acc1
+    for t in range(px.size):
+        x, y = px[t], py[t]
+        if x >= nq or y >= nq:
+            continue
+        yx, yy, dx_, dy_ = q[x], q[y], v[x], v[y]
+        q[x], q[y] = cph * yx - sph * yy, sph * yx + cph * yy
+        vx, vy = dx_ - W * yy, dy_ + W * yx
+        v[x], v[y] = cph * vx - sph * vy, sph * vx + cph * vy
+        ax, ay = a[x] - 2 * W * dy_ - W * W * yx, a[y] + 2 * W * dx_ - W * W * yy
+        a[x], a[y] = cph * ax - sph * ay, sph * ax + cph * ay
+        if with_acc:
+            ax, ay = acc[x] - 2 * W * dy_ - W * W * yx, acc[y] + 2 * W * dx_ - W * W * yy
+            acc[x], acc[y] = cph * ax - sph * ay, sph * ax + cph * ay
+
+
+@njit(cache=True)
 def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, ints, floats, active_fns, work):
     """Modified Newton on (q̈, λ) from the guess (a, lam), in place. Returns (status, iterations, norms).
 
     ints = [rot_c, rot_s (positions of cos/sin of the rotating frame, -1: no frame reuse), max_iter, fresh]
     floats = [h, c_acc, β, β', γ, frame angle of Jinv, rtol, atol, contractivity, γ' = γ/(βh), constraint
-    tolerance of convergence (|c|∞ before the last increment)]
+    tolerance of convergence (|c|∞ before the last increment)[, W]]: with W ≠ 0 the unknown is ÿ of the frame turning
+    at W (:func:`corotational_unpack`), and the q part of the increment is turned back by −Wh (modified Newton).
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
     the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
@@ -709,6 +764,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
     rtol, atol, contractivity, gamma_p, ctol = floats[6], floats[7], floats[8], floats[9], floats[10]
+    W = floats[11] if floats.size > 11 else 0.0
     nq = a.size
     nc = lam.size
     n = nq + nc
@@ -719,14 +775,18 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     _linear_loads(F, active_fns, P, lin)
     err_prev = np.inf
     norms[:] = 0.0
+    a_in = dx[:nq]                 # W ≠ 0: the inertial q̈ (dx is free until the solve)
     for it in range(1, max_iter + 1):
-        for i in range(nq):
-            acc = acc_base[i] + c_acc * a[i]
-            q[i] = q_base[i] + h * h * bt * acc
-            v[i] = v_base[i] + h * gm * acc
+        if W != 0.0:
+            corotational_unpack(a, q_base, v_base, acc_base, px, py, W, h, bt, gm, c_acc, q, v, a_in, a_in, False)
+        else:
+            for i in range(nq):
+                acc = acc_base[i] + c_acc * a[i]
+                q[i] = q_base[i] + h * h * bt * acc
+                v[i] = v_base[i] + h * gm * acc
         # rhs = −(M a + D v + K q + C_qᵀ λ − Q) and −β' c(q): written here, not called (a call passes ~35
         # arrays, each reference-counted: 15 % of a step on a 7-mode set)
-        np.dot(M, a, res)          # into the work array: no temporary per iteration
+        np.dot(M, a_in if W != 0.0 else a, res)          # into the work array: no temporary per iteration
         for t in range(k_r.size):
             res[k_r[t]] += k_v[t] * q[k_c[t]]
         for t in range(d_r.size):
@@ -770,6 +830,12 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         np.dot(Jinv, rhs, dx)      # into the work array
         if rot_c >= 0:
             _rotate(dx, px, py, phi)
+        if W != 0.0:               # ∂q/∂ÿ ≈ h²βc R(Wh): the q part back into the turning frame
+            cw, sw = np.cos(W * h), np.sin(W * h)
+            for t in range(px.size):
+                x, y = px[t], py[t]
+                if x < nq and y < nq:
+                    dx[x], dx[y] = cw * dx[x] + sw * dx[y], -sw * dx[x] + cw * dx[y]
         dq0, q0, dq1, q1 = 0.0, 0.0, 0.0, 0.0
         for i in range(nq):
             a[i] += dx[i]
@@ -875,8 +941,12 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     r = rho_pos.size
     rule = int(selection[0])
     thr_abs, thr_rel, previous_total, hysteresis = selection[1], selection[2], selection[3], selection[4]
-    step_floats = floats[:11].copy()
+    step_floats = np.zeros(12)
+    step_floats[:11] = floats[:11]
     step_ints = ints.copy()
+    # ints[4] (optional): the frame rotation is free, apply the step in a frame turning at its spin (SPEC §10)
+    corot = ints.size > 4 and ints[4] != 0 and ints[0] >= 0
+    rc, rs = ints[0], ints[1]
     a_new = np.empty(nq)
     lam_new = np.empty(nc)
     q_base = np.empty(nq)
@@ -902,11 +972,18 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     f_work = np.empty(m)
     p_work = np.empty(m)
     for i in range(i0, i1):
-        for k in range(nq):
-            q_base[k] = q[k] + h * v[k] + h * h * (0.5 - bt) * acc[k]
-            v_base[k] = v[k] + h * (1 - gm) * acc[k]
-            acc_base[k] = (af * a[k] - am * acc[k]) / (1 - am)
-            a_new[k] = a[k]
+        W = 0.0
+        if corot:
+            W = (q[rc] * v[rs] - q[rs] * v[rc]) / (q[rc] * q[rc] + q[rs] * q[rs])
+        step_floats[11] = W
+        if W != 0.0:
+            corotational_bases(q, v, a, acc, qpx, qpy, W, h, bt, gm, am, af, q_base, v_base, acc_base, a_new)
+        else:
+            for k in range(nq):
+                q_base[k] = q[k] + h * v[k] + h * h * (0.5 - bt) * acc[k]
+                v_base[k] = v[k] + h * (1 - gm) * acc[k]
+                acc_base[k] = (af * a[k] - am * acc[k]) / (1 - am)
+                a_new[k] = a[k]
         lam_new[:] = lam
         F = F_table[i]
         status, its, norms = newton_step(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
@@ -917,11 +994,14 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         if status != CONVERGED:
             return status, i, iterations, norms.copy(), previous_total
         step_ints[3] = 0
-        for k in range(nq):
-            acc[k] = acc_base[k] + c_acc * a_new[k]
-            q[k] = q_base[k] + h * h * bt * acc[k]
-            v[k] = v_base[k] + h * gm * acc[k]
-            a[k] = a_new[k]
+        if W != 0.0:
+            corotational_unpack(a_new, q_base, v_base, acc_base, qpx, qpy, W, h, bt, gm, c_acc, q, v, a, acc, True)
+        else:
+            for k in range(nq):
+                acc[k] = acc_base[k] + c_acc * a_new[k]
+                q[k] = q_base[k] + h * h * bt * acc[k]
+                v[k] = v_base[k] + h * gm * acc[k]
+                a[k] = a_new[k]
         lam[:] = lam_new
         if project and nc > 0 and ints[0] < 0:
             for level in range(2):

@@ -427,6 +427,8 @@ class Problem:
         else:
             self._px = self._py = np.zeros(0, dtype=np.int64)
             self._rot = (-1, -1)
+        # the frame's rotation is free (no PrescribedRotation): generalizedAlpha.corotationalFrame applies
+        self.free_frame = rot is not None and _frame_motion(mbs)[1] is None
 
     # ---- the protocol of fncf_exu.solvers.generalized_alpha ---------------------------------------
     def F(self, t):
@@ -1055,7 +1057,8 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
         P = problem.kernel_data()
         nt = solver.newton
-        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
+        corot = bool(solver.alpha_settings.corotationalFrame and problem.free_frame)
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, corot], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                            nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
@@ -1130,6 +1133,9 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     """:func:`_compiled_loop` for a :class:`VariableBasis` under frame reuse: the kernel decides and applies the
     set changes (kernels.integrate_variable); Python only for matrix refreshes, progress and checkpoints."""
     from fncf_exu.solvers import kernels
+    if solver.alpha_settings.corotationalFrame and problem.free_frame:
+        raise SettingsError("generalizedAlpha.corotationalFrame is not available with a VariableBasis that changes "
+                            "its set inside the compiled loop (use a FixedBasis or engine='numpy')")
     body, full = mbs.body, mbs.full
     m = body.m
     full_problem = mbs.problem(None)
