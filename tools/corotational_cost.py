@@ -61,7 +61,8 @@ def main(argv=None):
                 samples[corot].append(run(model, rpm, args.rho, args.dt, args.t_end, corot))
         med = {c: float(np.median([x["wall_per_step"] for x in samples[c]])) for c in samples}
         row = dict(rpm=rpm, rho_inf=args.rho, us_per_step_landed=1e6 * med[False],
-                   us_per_step_corotational=1e6 * med[True], ratio=med[True] / med[False], iterations_landed=samples[False][0]["iterations_per_step"],
+                   us_per_step_corotational=1e6 * med[True], ratio=med[True] / med[False],
+                   iterations_landed=samples[False][0]["iterations_per_step"],
                    iterations_corotational=samples[True][0]["iterations_per_step"])
         rows.append(row)
         print(row, flush=True)
