@@ -105,3 +105,37 @@ def test_driven_rotor_is_bitwise_unchanged(rotor10):
         runs.append(fs.SolveDynamic(mbs, s).arrays()["sensor_values"])
     assert np.array_equal(runs[0], runs[1])
     assert np.max(np.abs(runs[0])) > 0.0
+
+
+def test_variable_basis_in_kernel_matches_python_set_changes(free_spin_tool, rotor10, monkeypatch):
+    """A vibrating free rotor under the predictive VariableBasis (its set changes between 4 and 10 modes): the set
+    changes inside the compiled loop (kernels.integrate_variable) and back in Python give the same run with the
+    co-rotational frame, which differs from the landed one."""
+    import fncf_exu.system.main_system as ms
+    from fncf_exu.solvers.basis import DEFAULT_THRESHOLD_REL, VariableBasis
+    w0 = 1000 * RPM
+
+    def run(corot, in_kernel):
+        monkeypatch.setattr(ms, "IN_KERNEL_SELECTION", in_kernel)
+        mbs = fs.MainSystem()
+        body = mbs.AddObject(fs.ObjectFNCF(rotor10, "compact", initialAngularVelocity=[0.0, 0.0, w0],
+                                           initialModalCoordinates=free_spin_tool["steady_deflection"](rotor10, w0),
+                                           initialModalVelocities=0.02 * np.ones(rotor10.n_modes)))
+        mbs.AddConstraint(fs.PinnedReference(body))
+        mbs.Assemble()
+        s = fs.time_step_settings(1e-4, 0.05)
+        s.timeIntegration.generalizedAlpha.spectralRadius = 0.5
+        s.timeIntegration.generalizedAlpha.corotationalFrame = corot
+        r = fs.SolveDynamic(mbs, s, basis=VariableBasis(rotor10.n_modes, threshold_rel=DEFAULT_THRESHOLD_REL))
+        return r.delta.copy(), r.active_modes.sum(axis=1)
+
+    d_k, n_k = run(True, True)
+    d_p, n_p = run(True, False)
+    d_l, _ = run(False, True)
+    scale = np.max(np.abs(d_k))
+    assert n_k.min() < n_k.max()                     # the set does change
+    assert np.array_equal(n_k, n_p)
+    gap = np.max(np.abs(d_k - d_p)) / scale
+    print(f"\nin-kernel vs Python set changes {gap:.2e}, vs landed {np.max(np.abs(d_k - d_l)) / scale:.2e}")
+    assert gap <= 1e-10
+    assert np.max(np.abs(d_k - d_l)) / scale > 1e3 * gap

@@ -1133,9 +1133,6 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     """:func:`_compiled_loop` for a :class:`VariableBasis` under frame reuse: the kernel decides and applies the
     set changes (kernels.integrate_variable); Python only for matrix refreshes, progress and checkpoints."""
     from fncf_exu.solvers import kernels
-    if solver.alpha_settings.corotationalFrame and problem.free_frame:
-        raise SettingsError("generalizedAlpha.corotationalFrame is not available with a VariableBasis that changes "
-                            "its set inside the compiled loop (use a FixedBasis or engine='numpy')")
     body, full = mbs.body, mbs.full
     m = body.m
     full_problem = mbs.problem(None)
@@ -1174,7 +1171,8 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
             A_T, Ainv = np.zeros((0, 0)), np.zeros((0, 0))
             d = _projection_data(solver, problem, times[i], q, tables)
             proj_f = (d[1], d[2], d[3], d[8], d[0], d[9])
-        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
+        corot = bool(solver.alpha_settings.corotationalFrame and problem.free_frame)
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, corot], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                            nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
