@@ -65,8 +65,8 @@ class GeneralizedAlphaSettings:
     # SPEC §10 free spin: the Newmark/α relations of each step act in a frame turning at the body's own spin W
     # (from q, q̇ at the step start) on the rotating coordinate pairs; the state stays inertial. A pure spin is then
     # a fixed point (no numerical loss of ω at ρ∞ < 1). Only where the frame rotation is free (no
-    # PrescribedRotation): driven systems take the landed path (W = 0) unchanged.
-    corotationalFrame: bool = False
+    # PrescribedRotation): driven systems take the landed path (W = 0) bitwise unchanged. False: the landed scheme.
+    corotationalFrame: bool = True
 
     def validate(self):
         self.coefficients()
