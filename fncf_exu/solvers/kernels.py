@@ -915,7 +915,8 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     Returns (status, i, iterations, norms, previous_total): DONE after step i1-1; SELECT after step i
     when the basis may change its active set (the Python basis decides); REFRESH / NOT_CONVERGED /
     NOT_FINITE before step i, with the state left at step i-1.
-    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f].
+    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f], ints optionally by [co-rotational] (a free
+    frame: each step in the frame turning at its spin, :func:`corotational_bases`).
     selection = [rule (0 none, 1 predictive, 2 seed), threshold_abs, threshold_rel, previous total energy,
     hysteresis (predictive: drop below threshold / hysteresis), constraint tolerance]; a converged step
     whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound Σ|δ_k| max|φ_k|
@@ -944,7 +945,6 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     step_floats = np.zeros(12)
     step_floats[:11] = floats[:11]
     step_ints = ints.copy()
-    # ints[4] (optional): the frame rotation is free, apply the step in a frame turning at its spin (SPEC §10)
     corot = ints.size > 4 and ints[4] != 0 and ints[0] >= 0
     rc, rs = ints[0], ints[1]
     a_new = np.empty(nq)
