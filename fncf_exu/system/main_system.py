@@ -427,6 +427,8 @@ class Problem:
         else:
             self._px = self._py = np.zeros(0, dtype=np.int64)
             self._rot = (-1, -1)
+        # the frame's rotation is free (no PrescribedRotation): generalizedAlpha.corotationalFrame applies
+        self.free_frame = rot is not None and _frame_motion(mbs)[1] is None
 
     # ---- the protocol of fncf_exu.solvers.generalized_alpha ---------------------------------------
     def F(self, t):
@@ -1055,7 +1057,8 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
         P = problem.kernel_data()
         nt = solver.newton
-        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
+        corot = bool(solver.alpha_settings.corotationalFrame and problem.free_frame)
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, corot], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                            nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
@@ -1168,7 +1171,8 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
             A_T, Ainv = np.zeros((0, 0)), np.zeros((0, 0))
             d = _projection_data(solver, problem, times[i], q, tables)
             proj_f = (d[1], d[2], d[3], d[8], d[0], d[9])
-        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
+        corot = bool(solver.alpha_settings.corotationalFrame and problem.free_frame)
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, corot], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                            nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
