@@ -19,7 +19,8 @@ from fncf_exu.rotor.model import rotor_modal_model  # noqa: F401
 from fncf_exu.items.body_fncf import FNCFBody  # noqa: F401
 from fncf_exu.rotor.loads import CyclicForce, NodalLoad, rotor_cyclic_loads  # noqa: F401
 from fncf_exu.rotor.drive import RotorDrive  # noqa: F401
-from fncf_exu.system import (LoadBodyNodal, LoadBodyNodalTable, MainSystem, ObjectFNCF, ObjectGround,  # noqa: F401
+from fncf_exu.system import (DynamicSolver, LoadBodyExternal, LoadBodyNodal, LoadBodyNodalTable,  # noqa: F401
+                             MainSystem, ObjectFNCF, ObjectGround,
                              ObjectMassPoint, ObjectMassPoint2D, ObjectRigidBody, ObjectRigidBody2D, PinnedReference,
                              PrescribedRotation, SensorNodeDeflection, SimulationSettings, SolveDynamic, SolveStatic,
                              print_progress, time_step_settings)
