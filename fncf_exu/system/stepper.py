@@ -212,32 +212,31 @@ class DynamicSolver:
         return mu_full, float(g @ (0.5 * (v_old + v_new)))
 
     def _kkt_solve(self, problem, C, rhs):
-        """[[M, Cᵀ], [C, 0]]⁻¹ rhs with a factor cached per active set, rotated into the current frame where the
-        equations are equivariant and refined against the exact matrix; refactored when refinement stalls."""
-        nq, nc = problem.nq, problem.nc
+        """[[M, Cᵀ], [C, 0]]⁻¹ rhs with an inverse cached per active set (small dense systems: one matrix product
+        per sweep, no LAPACK call overhead), rotated into the current frame where the equations are equivariant
+        and refined against the exact matrix; re-inverted when refinement stalls."""
+        nq = problem.nq
         M = problem.mass
-
-        def apply(x):
-            return np.concatenate([M @ x[:nq] + C.T @ x[nq:], C @ x[:nq]])
-
         entry = self._kkt.get(problem.key)
         scale = max(float(np.max(np.abs(rhs))), 1e-300)
         if entry is not None:
-            lu, frame0 = entry
+            Kinv, frame0 = entry
             phi = problem.frame_angle(self._q) - frame0
             x = np.zeros_like(rhs)
             r = rhs
             for _ in range(REFINEMENT_SWEEPS):
-                x = x + problem.rotate(la.lu_solve(lu, problem.rotate(r, -phi), check_finite=False), phi)
-                r = rhs - apply(x)
+                x = x + problem.rotate(Kinv @ problem.rotate(r, -phi), phi)
+                xq, xc = x[:nq], x[nq:]
+                r = rhs - np.concatenate([M @ xq + C.T @ xc, C @ xq])
                 if float(np.max(np.abs(r))) <= REFINEMENT_TOLERANCE * scale:
                     return x
+        nc = problem.nc
         K = np.zeros((nq + nc, nq + nc))
         K[:nq, :nq], K[:nq, nq:], K[nq:, :nq] = M, C.T, C
-        lu = la.lu_factor(K, check_finite=False)
-        self._kkt[problem.key] = (lu, problem.frame_angle(self._q))
+        Kinv = la.inv(K, check_finite=False)
+        self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
         self.solver.stats.projection_factorizations += 1
-        return la.lu_solve(lu, rhs, check_finite=False)
+        return Kinv @ rhs
 
     def _activate_for(self, impulse):
         basis, problem = self.basis, self._problem
