@@ -84,6 +84,9 @@ class FNCFStructure:
         self._start = mbs.coordinate_index(self.body)[0]
         self._drive_row = int(self.drive_item.rows)
         self._drive_terms = _row_terms(mbs.full.c_lin, self._drive_row)
+        self._drive_cache = {}                     # per active set (problem.key: includes mbs.version)
+        self._omega2_static = self.omega[self._static] ** 2
+        self._loaded_modes = np.flatnonzero(self._loaded)
         self.held = np.zeros(self.m)               # modal force over the next step
         self.held_moment = 0.0
         self.damping_dissipation = 0.0
@@ -145,22 +148,41 @@ class FNCFStructure:
 
     # ------------------------------------------------------------------ the drive's power
 
+    def _drive_positions(self):
+        """Per active set: positions in the active numbering of the drive row's coordinates j, of the coordinates
+        whose ±value is ∂q_j/∂θ, those signs, and of the drive row in λ (-1: dropped, value 0)."""
+        p = self.solver.problem
+        hit = self._drive_cache.get(p.key)
+        if hit is None:
+            j = self._drive_terms[0]
+            rho = self._start + self._lay.rho
+            src = np.full(self.mbs.full.nq, -1, dtype=np.int64)
+            sign = np.zeros(self.mbs.full.nq)
+            src[rho[0::2]], sign[rho[0::2]] = rho[1::2], -1.0        # ∂ρ/∂θ, column by column
+            src[rho[1::2]], sign[rho[1::2]] = rho[0::2], 1.0
+            qmap = p.arrays.qmap
+            pj = qmap[j]
+            pt = np.where(src[j] >= 0, qmap[np.maximum(src[j], 0)], -1)
+            hit = self._drive_cache[p.key] = (np.maximum(pj, 0), pj >= 0, np.maximum(pt, 0),
+                                              np.where(pt >= 0, sign[j], 0.0), int(p.arrays.cmap[self._drive_row]))
+        return hit
+
     def _drive_factor(self):
         """(∂c/∂t, C_q·∂q/∂θ) of the drive row at the current state (c = ρ₁ cos θ(t) − ρ₀ sin θ(t))."""
         s = self.solver
-        qf = s.full_vector(s.q)
-        j, coef, fn = self._drive_terms
-        rate = float(np.sum(coef * s.function_rates()[fn] * qf[j]))
-        rho = self._start + self._lay.rho
-        turn = np.zeros_like(qf)
-        turn[rho[0::2]], turn[rho[1::2]] = -qf[rho[1::2]], qf[rho[0::2]]      # ∂ρ/∂θ, column by column
-        lever = float(np.sum(coef * s.function_values()[fn] * turn[j]))
+        pj, live, pt, sign, _ = self._drive_positions()
+        _, coef, fn = self._drive_terms
+        q = s.q
+        qj = np.where(live, q[pj], 0.0)
+        rate = float(np.sum(coef * s.function_rates()[fn] * qj))
+        lever = float(np.sum(coef * s.function_values()[fn] * (sign * q[pt])))
         return rate, lever
 
     def _step_powers(self):
         """(drive power λ c_t, drive torque) now."""
         s = self.solver
-        lam = float(s.multipliers([self._drive_row])[0])
+        row = self._drive_positions()[4]
+        lam = float(s.lam[row]) if row >= 0 else 0.0
         rate, lever = self._drive_factor()
         self._damping_before = s.problem.arrays.d_coo
         return lam * rate, -lam * lever
@@ -171,11 +193,11 @@ class FNCFStructure:
         """Advance [t, t + dt] with the held contact force and ``extra_force`` (modal). Generalized-α takes a load as
         its value at the step's end (second order for smooth loads; a force held over one step acts, in effect, as
         half in this step and half in the next)."""
-        f = self.held.copy()
-        if extra_force is not None:
-            f += extra_force
-        self.q_static = f[self._static] / self.omega[self._static] ** 2
-        values = self.load.values(moment=self.held_moment, modal=np.where(self._loaded, f[:self.n_body], 0.0))
+        f = self.held if extra_force is None else self.held + extra_force      # (held is never changed in place)
+        self.q_static = f[self._static] / self._omega2_static
+        modal = np.zeros(self.n_body)
+        modal[self._loaded_modes] = f[self._loaded_modes]
+        values = self.load.values(moment=self.held_moment, modal=modal)
         s = self.solver
         s.SetLoadValues(self.load, values)
         q0 = s.full_vector(s.q)

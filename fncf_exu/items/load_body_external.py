@@ -60,13 +60,13 @@ class LoadBodyExternal:
         out = np.zeros(self.n_values)
         out[:2] = force
         out[2] = moment
+        if not np.isfinite(out[:3]).all():
+            raise LoadError(f"force and moment must be finite, got {force!r}, {moment!r}")
         if modal is not None:
             modal = np.asarray(modal, dtype=float)
-            if modal.shape != (self.n_values - 3,) or not np.all(np.isfinite(modal)):
+            if modal.shape != (self.n_values - 3,) or not np.isfinite(modal).all():
                 raise LoadError(f"modal load must be {self.n_values - 3} finite values, got shape {modal.shape}")
             out[3:] = modal
-        if not np.all(np.isfinite(out[:3])):
-            raise LoadError(f"force and moment must be finite, got {force!r}, {moment!r}")
         return out
 
     def set(self, values):
@@ -75,14 +75,17 @@ class LoadBodyExternal:
     def generalized(self, mbs, q_full, values):
         """Q (full numbering) of column values ``values`` at the full coordinates ``q_full`` (an impulse's
         generalized impulse when ``values`` are impulses)."""
-        obj = mbs.objects[self.body]
-        body, lay = obj.body, obj.layout()
-        idx = mbs.coordinate_index(self.body)
-        Q = np.zeros(mbs.full.nq)
-        Q[idx[lay.t]] = values[:2]
-        rho = idx[lay.rho]
-        if getattr(self, "_unit_torque", None) is None:
-            self._unit_torque = _torque_matrix(body.spec, np.array([1.0]), 0)
-        Q[rho] = values[2] * (self._unit_torque @ q_full[rho])
-        Q[idx[lay.delta]] = values[3:]
+        key = (id(mbs), mbs.version)
+        cached = getattr(self, "_generalized_data", None)
+        if cached is None or cached[0] != key:       # per assembled system: indices and the unit torque matrix
+            obj = mbs.objects[self.body]
+            body, lay = obj.body, obj.layout()
+            idx = mbs.coordinate_index(self.body)
+            cached = self._generalized_data = (key, idx[lay.t], idx[lay.rho], idx[lay.delta],
+                                               _torque_matrix(body.spec, np.array([1.0]), 0), mbs.full.nq)
+        _, t, rho, delta, unit_torque, nq = cached
+        Q = np.zeros(nq)
+        Q[t] = values[:2]
+        Q[rho] = values[2] * (unit_torque @ q_full[rho])
+        Q[delta] = values[3:]
         return Q

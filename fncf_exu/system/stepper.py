@@ -192,7 +192,8 @@ class DynamicSolver:
         nq = problem.nq
         F = self.function_values()
         C = A.constraint_jacobian(F, self._q)
-        x = self._kkt_solve(problem, C, np.concatenate([g, np.zeros(problem.nc)]))
+        solve = self._kkt_solver(problem, C)
+        x = solve(np.concatenate([g, np.zeros(problem.nc)]))
         dv, mu = x[:nq], x[nq:]
         v_old = self._v.copy()
         v_new = v_old + dv
@@ -200,7 +201,7 @@ class DynamicSolver:
         zeros = np.zeros_like(F1)
         d_term = A.acceleration_term(F1, zeros, self._q, v_new) - A.acceleration_term(F1, zeros, self._q, v_old)
         rhs = np.concatenate([-(problem.damping @ dv), -d_term])
-        y = self._kkt_solve(problem, C, rhs)
+        y = solve(rhs)
         da, dlam = y[:nq], y[nq:]
         c_acc = (1 - self.solver.alpha_f) / (1 - self.solver.alpha_m)
         self._v[:] = v_new
@@ -211,32 +212,39 @@ class DynamicSolver:
         mu_full[A.keep_c] = mu
         return mu_full, float(g @ (0.5 * (v_old + v_new)))
 
-    def _kkt_solve(self, problem, C, rhs):
-        """[[M, Cᵀ], [C, 0]]⁻¹ rhs with an inverse cached per active set (small dense systems: one matrix product
-        per sweep, no LAPACK call overhead), rotated into the current frame where the equations are equivariant
-        and refined against the exact matrix; re-inverted when refinement stalls."""
-        nq = problem.nq
-        M = problem.mass
+    def _kkt_solver(self, problem, C):
+        """rhs ↦ [[M, Cᵀ], [C, 0]]⁻¹ rhs with an inverse cached per active set (small dense systems: matrix products,
+        no LAPACK call overhead), rotated into the current frame where the equations are equivariant and refined
+        against the exact matrix; re-inverted when refinement stalls."""
+        nq, nc = problem.nq, problem.nc
+        K = np.zeros((nq + nc, nq + nc))
+        K[:nq, :nq], K[:nq, nq:], K[nq:, :nq] = problem.mass, C.T, C
         entry = self._kkt.get(problem.key)
-        scale = max(float(np.max(np.abs(rhs))), 1e-300)
+        rotated = None
         if entry is not None:
             Kinv, frame0 = entry
             phi = problem.frame_angle(self._q) - frame0
-            x = np.zeros_like(rhs)
-            r = rhs
-            for _ in range(REFINEMENT_SWEEPS):
-                x = x + problem.rotate(Kinv @ problem.rotate(r, -phi), phi)
-                xq, xc = x[:nq], x[nq:]
-                r = rhs - np.concatenate([M @ xq + C.T @ xc, C @ xq])
-                if float(np.max(np.abs(r))) <= REFINEMENT_TOLERANCE * scale:
-                    return x
-        nc = problem.nc
-        K = np.zeros((nq + nc, nq + nc))
-        K[:nq, :nq], K[:nq, nq:], K[nq:, :nq] = M, C.T, C
-        Kinv = la.inv(K, check_finite=False)
-        self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
-        self.solver.stats.projection_factorizations += 1
-        return Kinv @ rhs
+            rotated = Kinv if phi == 0.0 or problem._px.size == 0 else _rotation(problem, phi) @ Kinv @ _rotation(
+                problem, -phi)
+
+        def solve(rhs):
+            nonlocal rotated
+            if rotated is not None:
+                scale = max(float(np.max(np.abs(rhs))), 1e-300)
+                x = np.zeros_like(rhs)
+                r = rhs
+                for _ in range(REFINEMENT_SWEEPS):
+                    x = x + rotated @ r
+                    r = rhs - K @ x
+                    if float(np.max(np.abs(r))) <= REFINEMENT_TOLERANCE * scale:
+                        return x
+            Kinv = la.inv(K, check_finite=False)
+            self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
+            self.solver.stats.projection_factorizations += 1
+            rotated = Kinv
+            return Kinv @ rhs
+
+        return solve
 
     def _activate_for(self, impulse):
         basis, problem = self.basis, self._problem
@@ -268,3 +276,13 @@ class DynamicSolver:
         self._problem = new_problem
         self._q, self._v, self._a, self._acc, self._lam = (np.array(x, dtype=float)
                                                            for x in (state.q, state.v, state.a, state.acc, state.lam))
+
+
+def _rotation(problem, phi):
+    """The matrix of ``problem.rotate(·, phi)`` on [q; λ]."""
+    c, s = np.cos(phi), np.sin(phi)
+    n = problem.nq + problem.nc
+    R = np.eye(n)
+    px, py = problem._px, problem._py
+    R[px, px], R[py, py], R[px, py], R[py, px] = c, c, -s, s
+    return R
