@@ -173,17 +173,15 @@ class FNCFStructure:
         pj, live, pt, sign, _ = self._drive_positions()
         _, coef, fn = self._drive_terms
         q = s.q
-        qj = np.where(live, q[pj], 0.0)
-        rate = float(np.sum(coef * s.function_rates()[fn] * qj))
-        lever = float(np.sum(coef * s.function_values()[fn] * (sign * q[pt])))
-        return rate, lever
+        qj = q[pj] if live.all() else np.where(live, q[pj], 0.0)
+        return float((coef * s.function_rates()[fn]) @ qj), float((coef * s.function_values()[fn]) @ (sign * q[pt]))
 
-    def _step_powers(self):
-        """(drive power λ c_t, drive torque) now."""
+    def _step_powers(self, factor=None):
+        """(drive power λ c_t, drive torque) now; ``factor``: the drive factor if known (it depends on q and t)."""
         s = self.solver
         row = self._drive_positions()[4]
         lam = float(s.lam[row]) if row >= 0 else 0.0
-        rate, lever = self._drive_factor()
+        rate, lever = self._drive_factor() if factor is None else factor
         self._damping_before = s.problem.arrays.d_coo
         return lam * rate, -lam * lever
 
@@ -243,7 +241,7 @@ class FNCFStructure:
         self.impulse_work += work
         self.received_impulse += g
         self.held = self.held + np.where(self.low, 0.0, modal / self.dt)
-        self._powers = self._step_powers()
+        self._powers = self._step_powers((rate, lever))      # a jump changes q̇ only: the same drive factor
 
     def apply_force(self, modal, moment):
         """A force over the coming step (modal Φᵀ f and its world moment about the pin), on all modes."""
@@ -272,7 +270,7 @@ class FNCFStructure:
 def _quadratic(coo, v):
     """vᵀDv of a COO matrix (rows, cols, values)."""
     r, c, d = coo
-    return float(np.sum(d * v[r] * v[c]))
+    return float((d * v[r]) @ v[c])
 
 
 def _row_terms(c_lin, row):

@@ -197,9 +197,7 @@ class DynamicSolver:
         dv, mu = x[:nq], x[nq:]
         v_old = self._v.copy()
         v_new = v_old + dv
-        F1 = self.function_rates()
-        zeros = np.zeros_like(F1)
-        d_term = A.acceleration_term(F1, zeros, self._q, v_new) - A.acceleration_term(F1, zeros, self._q, v_old)
+        d_term = _acceleration_term_change(A, self.function_rates(), v_old, v_new)
         rhs = np.concatenate([-(problem.damping @ dv), -d_term])
         y = solve(rhs)
         da, dlam = y[:nq], y[nq:]
@@ -230,14 +228,13 @@ class DynamicSolver:
         def solve(rhs):
             nonlocal rotated
             if rotated is not None:
-                scale = max(float(np.max(np.abs(rhs))), 1e-300)
-                x = np.zeros_like(rhs)
-                r = rhs
+                tol = REFINEMENT_TOLERANCE * max(float(np.abs(rhs).max()), 1e-300)
+                x = rotated @ rhs
                 for _ in range(REFINEMENT_SWEEPS):
-                    x = x + rotated @ r
                     r = rhs - K @ x
-                    if float(np.max(np.abs(r))) <= REFINEMENT_TOLERANCE * scale:
+                    if float(np.abs(r).max()) <= tol:
                         return x
+                    x = x + rotated @ r
             Kinv = la.inv(K, check_finite=False)
             self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
             self.solver.stats.projection_factorizations += 1
@@ -286,3 +283,11 @@ def _rotation(problem, phi):
     px, py = problem._px, problem._py
     R[px, px], R[py, py], R[px, py], R[py, px] = c, c, -s, s
     return R
+
+
+def _acceleration_term_change(A, F1, v_old, v_new):
+    """Δ(q̇ᵀH q̇ + 2 Ċ_q q̇) of a velocity jump (the ∂²c/∂t² and F'' q parts do not change)."""
+    cq, cl = A.c_quad, A.c_lin
+    quad = 2.0 * cq["coef"] * (v_new[cq["j"]] * v_new[cq["k"]] - v_old[cq["j"]] * v_old[cq["k"]])
+    lin = cl["coef"] * (2.0 * F1[cl["fn"]] * (v_new[cl["j"]] - v_old[cl["j"]]))
+    return np.bincount(np.concatenate([cq["row"], cl["row"]]), np.concatenate([quad, lin]), minlength=A.nc)
