@@ -53,6 +53,7 @@ class DynamicSolver:
         self._problem = run.problem
         self.i = 0                         # steps completed
         self._kkt = {}
+        self._jacobian_index = {}
         self._wall = 0.0
         return self
 
@@ -110,7 +111,7 @@ class DynamicSolver:
         into its tabulated row (the row of the step that ends at t + h) and into the item."""
         self._require()
         values = np.asarray(values, dtype=float)
-        if not np.all(np.isfinite(values)):
+        if not np.isfinite(values).all():
             raise LoadError(f"external load values must be finite, got {values!r}")
         load.set(values)
         if self.run.tables is not None and self.i < self.run.n_steps:
@@ -191,7 +192,7 @@ class DynamicSolver:
         g = impulse[A.keep_q]
         nq = problem.nq
         F = self.function_values()
-        C = A.constraint_jacobian(F, self._q)
+        C = self._constraint_jacobian(problem, F)
         solve = self._kkt_solver(problem, C)
         x = solve(np.concatenate([g, np.zeros(problem.nc)]))
         dv, mu = x[:nq], x[nq:]
@@ -209,6 +210,18 @@ class DynamicSolver:
         mu_full = np.zeros(full.nc)
         mu_full[A.keep_c] = mu
         return mu_full, float(g @ (0.5 * (v_old + v_new)))
+
+    def _constraint_jacobian(self, problem, F):
+        """``problem.arrays.constraint_jacobian(F, q)`` (same sums in the same order) in one bincount over flat
+        indices cached per active set (problem.key holds mbs.version)."""
+        A, q = problem.arrays, self._q
+        cq, cl = A.c_quad, A.c_lin
+        flat = self._jacobian_index.get(problem.key)
+        if flat is None:
+            flat = self._jacobian_index[problem.key] = np.concatenate(
+                [cq["row"] * A.nq + cq["j"], cq["row"] * A.nq + cq["k"], cl["row"] * A.nq + cl["j"]])
+        w = np.concatenate([cq["coef"] * q[cq["k"]], cq["coef"] * q[cq["j"]], cl["coef"] * F[cl["fn"]]])
+        return np.bincount(flat, w, minlength=A.nc * A.nq).reshape(A.nc, A.nq)
 
     def _kkt_solver(self, problem, C):
         """rhs ↦ [[M, Cᵀ], [C, 0]]⁻¹ rhs with an inverse cached per active set (small dense systems: matrix products,
