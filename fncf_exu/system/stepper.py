@@ -235,8 +235,7 @@ class DynamicSolver:
         if entry is not None:
             Kinv, frame0 = entry
             phi = problem.frame_angle(self._q) - frame0
-            rotated = Kinv if phi == 0.0 or problem._px.size == 0 else _rotation(problem, phi) @ Kinv @ _rotation(
-                problem, -phi)
+            rotated = Kinv if phi == 0.0 or problem._px.size == 0 else _rotated(problem, Kinv, phi)
 
         def solve(rhs):
             nonlocal rotated
@@ -288,14 +287,16 @@ class DynamicSolver:
                                                            for x in (state.q, state.v, state.a, state.acc, state.lam))
 
 
-def _rotation(problem, phi):
-    """The matrix of ``problem.rotate(·, phi)`` on [q; λ]."""
+def _rotated(problem, X, phi):
+    """R X Rᵀ, R the matrix of ``problem.rotate(·, phi)`` on [q; λ] (rows, then columns, pair by pair)."""
     c, s = np.cos(phi), np.sin(phi)
-    n = problem.nq + problem.nc
-    R = np.eye(n)
     px, py = problem._px, problem._py
-    R[px, px], R[py, py], R[px, py], R[py, px] = c, c, -s, s
-    return R
+    Y = X.copy()
+    xa, ya = X[px], X[py]
+    Y[px], Y[py] = c * xa - s * ya, s * xa + c * ya
+    xa, ya = Y[:, px], Y[:, py]
+    Y[:, px], Y[:, py] = c * xa - s * ya, s * xa + c * ya
+    return Y
 
 
 def _acceleration_term_change(A, F1, v_old, v_new):
