@@ -53,6 +53,7 @@ class DynamicSolver:
         self._problem = run.problem
         self.i = 0                         # steps completed
         self._kkt = {}
+        self._jacobian_index = {}
         self._wall = 0.0
         return self
 
@@ -110,7 +111,7 @@ class DynamicSolver:
         into its tabulated row (the row of the step that ends at t + h) and into the item."""
         self._require()
         values = np.asarray(values, dtype=float)
-        if not np.all(np.isfinite(values)):
+        if not np.isfinite(values).all():
             raise LoadError(f"external load values must be finite, got {values!r}")
         load.set(values)
         if self.run.tables is not None and self.i < self.run.n_steps:
@@ -191,16 +192,15 @@ class DynamicSolver:
         g = impulse[A.keep_q]
         nq = problem.nq
         F = self.function_values()
-        C = A.constraint_jacobian(F, self._q)
-        x = self._kkt_solve(problem, C, np.concatenate([g, np.zeros(problem.nc)]))
+        C = self._constraint_jacobian(problem, F)
+        solve = self._kkt_solver(problem, C)
+        x = solve(np.concatenate([g, np.zeros(problem.nc)]))
         dv, mu = x[:nq], x[nq:]
         v_old = self._v.copy()
         v_new = v_old + dv
-        F1 = self.function_rates()
-        zeros = np.zeros_like(F1)
-        d_term = A.acceleration_term(F1, zeros, self._q, v_new) - A.acceleration_term(F1, zeros, self._q, v_old)
+        d_term = _acceleration_term_change(A, self.function_rates(), v_old, v_new)
         rhs = np.concatenate([-(problem.damping @ dv), -d_term])
-        y = self._kkt_solve(problem, C, rhs)
+        y = solve(rhs)
         da, dlam = y[:nq], y[nq:]
         c_acc = (1 - self.solver.alpha_f) / (1 - self.solver.alpha_m)
         self._v[:] = v_new
@@ -211,33 +211,49 @@ class DynamicSolver:
         mu_full[A.keep_c] = mu
         return mu_full, float(g @ (0.5 * (v_old + v_new)))
 
-    def _kkt_solve(self, problem, C, rhs):
-        """[[M, Cᵀ], [C, 0]]⁻¹ rhs with a factor cached per active set, rotated into the current frame where the
-        equations are equivariant and refined against the exact matrix; refactored when refinement stalls."""
+    def _constraint_jacobian(self, problem, F):
+        """``problem.arrays.constraint_jacobian(F, q)`` (same sums in the same order) in one bincount over flat
+        indices cached per active set (problem.key holds mbs.version)."""
+        A, q = problem.arrays, self._q
+        cq, cl = A.c_quad, A.c_lin
+        flat = self._jacobian_index.get(problem.key)
+        if flat is None:
+            flat = self._jacobian_index[problem.key] = np.concatenate(
+                [cq["row"] * A.nq + cq["j"], cq["row"] * A.nq + cq["k"], cl["row"] * A.nq + cl["j"]])
+        w = np.concatenate([cq["coef"] * q[cq["k"]], cq["coef"] * q[cq["j"]], cl["coef"] * F[cl["fn"]]])
+        return np.bincount(flat, w, minlength=A.nc * A.nq).reshape(A.nc, A.nq)
+
+    def _kkt_solver(self, problem, C):
+        """rhs ↦ [[M, Cᵀ], [C, 0]]⁻¹ rhs with an inverse cached per active set (small dense systems: matrix products,
+        no LAPACK call overhead), rotated into the current frame where the equations are equivariant and refined
+        against the exact matrix; re-inverted when refinement stalls."""
         nq, nc = problem.nq, problem.nc
-        M = problem.mass
-
-        def apply(x):
-            return np.concatenate([M @ x[:nq] + C.T @ x[nq:], C @ x[:nq]])
-
-        entry = self._kkt.get(problem.key)
-        scale = max(float(np.max(np.abs(rhs))), 1e-300)
-        if entry is not None:
-            lu, frame0 = entry
-            phi = problem.frame_angle(self._q) - frame0
-            x = np.zeros_like(rhs)
-            r = rhs
-            for _ in range(REFINEMENT_SWEEPS):
-                x = x + problem.rotate(la.lu_solve(lu, problem.rotate(r, -phi), check_finite=False), phi)
-                r = rhs - apply(x)
-                if float(np.max(np.abs(r))) <= REFINEMENT_TOLERANCE * scale:
-                    return x
         K = np.zeros((nq + nc, nq + nc))
-        K[:nq, :nq], K[:nq, nq:], K[nq:, :nq] = M, C.T, C
-        lu = la.lu_factor(K, check_finite=False)
-        self._kkt[problem.key] = (lu, problem.frame_angle(self._q))
-        self.solver.stats.projection_factorizations += 1
-        return la.lu_solve(lu, rhs, check_finite=False)
+        K[:nq, :nq], K[:nq, nq:], K[nq:, :nq] = problem.mass, C.T, C
+        entry = self._kkt.get(problem.key)
+        rotated = None
+        if entry is not None:
+            Kinv, frame0 = entry
+            phi = problem.frame_angle(self._q) - frame0
+            rotated = Kinv if phi == 0.0 or problem._px.size == 0 else _rotated(problem, Kinv, phi)
+
+        def solve(rhs):
+            nonlocal rotated
+            if rotated is not None:
+                tol = REFINEMENT_TOLERANCE * max(float(np.abs(rhs).max()), 1e-300)
+                x = rotated @ rhs
+                for _ in range(REFINEMENT_SWEEPS):
+                    r = rhs - K @ x
+                    if float(np.abs(r).max()) <= tol:
+                        return x
+                    x = x + rotated @ r
+            Kinv = la.inv(K, check_finite=False)
+            self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
+            self.solver.stats.projection_factorizations += 1
+            rotated = Kinv
+            return Kinv @ rhs
+
+        return solve
 
     def _activate_for(self, impulse):
         basis, problem = self.basis, self._problem
@@ -269,3 +285,23 @@ class DynamicSolver:
         self._problem = new_problem
         self._q, self._v, self._a, self._acc, self._lam = (np.array(x, dtype=float)
                                                            for x in (state.q, state.v, state.a, state.acc, state.lam))
+
+
+def _rotated(problem, X, phi):
+    """R X Rᵀ, R the matrix of ``problem.rotate(·, phi)`` on [q; λ] (rows, then columns, pair by pair)."""
+    c, s = np.cos(phi), np.sin(phi)
+    px, py = problem._px, problem._py
+    Y = X.copy()
+    xa, ya = X[px], X[py]
+    Y[px], Y[py] = c * xa - s * ya, s * xa + c * ya
+    xa, ya = Y[:, px], Y[:, py]
+    Y[:, px], Y[:, py] = c * xa - s * ya, s * xa + c * ya
+    return Y
+
+
+def _acceleration_term_change(A, F1, v_old, v_new):
+    """Δ(q̇ᵀH q̇ + 2 Ċ_q q̇) of a velocity jump (the ∂²c/∂t² and F'' q parts do not change)."""
+    cq, cl = A.c_quad, A.c_lin
+    quad = 2.0 * cq["coef"] * (v_new[cq["j"]] * v_new[cq["k"]] - v_old[cq["j"]] * v_old[cq["k"]])
+    lin = cl["coef"] * (2.0 * F1[cl["fn"]] * (v_new[cl["j"]] - v_old[cl["j"]]))
+    return np.bincount(np.concatenate([cq["row"], cl["row"]]), np.concatenate([quad, lin]), minlength=A.nc)
