@@ -22,6 +22,7 @@ body's physics is the one written in the items, and a variable basis runs on it.
 import numpy as np
 
 from fncf_exu import system as fs
+from fncf_exu.coupling.modal_boundary import ModalBoundary
 from fncf_exu.errors import SettingsError
 from fncf_exu.items.load_body_external import LoadBodyExternal
 from fncf_exu.system.stepper import DynamicSolver
@@ -30,7 +31,7 @@ UNRESOLVED = ("quasi-static", "integrated")
 DEFAULT_SPECTRAL_RADIUS = 1.0      # no numerical dissipation: the books close (tests/test_fncf_structure.py)
 
 
-class FNCFStructure:
+class FNCFStructure(ModalBoundary):
     """``model`` (2D :class:`~fncf_exu.fem.modal.ModalModel`) pinned at its reference point, its angle prescribed by
     ``drive``; modal damping ratio ``damping_ratio``; ``t_end`` the horizon (steps are tabulated once);
     ``basis`` None (all modes) or a VariableBasis; starts from the static state of t = 0 (SolveStatic)."""
@@ -138,10 +139,6 @@ class FNCFStructure:
     def energy(self):
         return self.kinetic_energy() + self.strain_energy()
 
-    def node_deflection(self, node, q=None):
-        """Body-frame deflection (2,) of a node."""
-        return self.modes3[:, node, :].T @ (self.q if q is None else q)
-
     @property
     def active_modes(self):
         return self.solver.active_modes
@@ -222,10 +219,6 @@ class FNCFStructure:
         self.held = np.zeros(self.m)
         self.held_moment = 0.0
 
-    def modal_impulse(self, nodes, nodal_impulses):
-        """Φᵀ j (m,) of body-frame nodal impulses (k, 2) on ``nodes`` (k,)."""
-        return np.einsum("mkc,kc->m", self.modes3[:, nodes, :], nodal_impulses)
-
     def apply_impulse(self, modal, moment):
         """A contact impulse now: ``modal`` (Φᵀ j, body frame) jumps the low modes' velocities and is held as a force
         over the next step on the others; ``moment`` (world, about the pin) is reacted by the drive at once."""
@@ -247,20 +240,6 @@ class FNCFStructure:
         """A force over the coming step (modal Φᵀ f and its world moment about the pin), on all modes."""
         self.held = self.held + np.asarray(modal, dtype=float)
         self.held_moment += float(moment)
-
-    # ------------------------------------------------------------------ the boundary
-
-    def point_modes(self, i, j, s):
-        """(k, m, 2): mode shapes at points on edges (i, j) at parameter s, linear along the edge."""
-        s = np.asarray(s, dtype=float)[:, None, None]
-        a = np.transpose(self.modes3[:, i, :], (1, 0, 2))
-        b = np.transpose(self.modes3[:, j, :], (1, 0, 2))
-        return (1.0 - s) * a + s * b
-
-    def mobility(self, phi):
-        """(k, 2, 2) body-frame mobility Σ_low φ φᵀ at points with mode shapes ``phi`` (k, m, 2)."""
-        low = phi[:, self.low, :]
-        return np.einsum("kmc,kmd->kcd", low, low)
 
     def numerical_dissipation(self, e0):
         """Energy the integrator lost since the structural energy was ``e0``: the books' remainder."""

@@ -15,6 +15,7 @@ drive work Σ θ̇ ΔL_drive, independent of the energy books.
 import numpy as np
 import scipy.sparse as sp
 
+from fncf_exu.coupling.modal_boundary import ModalBoundary
 from fncf_exu.errors import SettingsError
 
 
@@ -26,7 +27,7 @@ def _rotate90(n_nodes):
     return sp.csr_matrix((vals, (rows, cols)), shape=(2 * n_nodes, 2 * n_nodes))
 
 
-class ModalStructure:
+class ModalStructure(ModalBoundary):
     """The pinned, driven modal body of ``model`` (a :class:`~fncf_exu.fem.modal.ModalModel`, 2D).
 
     ``drive`` has ``angle``, ``angular_velocity`` and ``angular_acceleration`` of t; ``damping_ratio`` is the
@@ -106,10 +107,6 @@ class ModalStructure:
     def energy(self):
         return self.kinetic_energy() + self.strain_energy()
 
-    def node_deflection(self, node, q=None):
-        """Body-frame deflection (2,) of a node."""
-        return self.modes3[:, node, :].T @ (self.q if q is None else q)
-
     # ------------------------------------------------------------------ stepping
 
     def advance(self, extra_force=None):
@@ -145,10 +142,6 @@ class ModalStructure:
         self.drive_work += 0.5 * (w0 + w1) * dL       # exact for the rigid part, ½J₀Δ(θ̇²)
         self.drive_impulse += dL
 
-    def modal_impulse(self, nodes, nodal_impulses):
-        """Φᵀ j (m,) of body-frame nodal impulses (k, 2) on ``nodes`` (k,)."""
-        return np.einsum("mkc,kc->m", self.modes3[:, nodes, :], nodal_impulses)
-
     def apply_impulse(self, modal, moment):
         """A contact impulse at the current time: its modal part ``modal`` (Φᵀ j) jumps the low modes' velocities
         and is held as a force over the next step on the others; ``moment`` is its angular impulse about the
@@ -169,17 +162,3 @@ class ModalStructure:
         # the drive reacts the moment; θ̇ varies little within a step
         self.drive_work -= w * moment * self.dt
         self.drive_impulse -= moment * self.dt
-
-    # ------------------------------------------------------------------ the boundary
-
-    def point_modes(self, i, j, s):
-        """(k, m, 2): mode shapes at points on edges (i, j) at parameter s, linear along the edge."""
-        s = np.asarray(s, dtype=float)[:, None, None]
-        a = np.transpose(self.modes3[:, i, :], (1, 0, 2))
-        b = np.transpose(self.modes3[:, j, :], (1, 0, 2))
-        return (1.0 - s) * a + s * b
-
-    def mobility(self, phi):
-        """(k, 2, 2) body-frame mobility Σ_low φ φᵀ at points with mode shapes ``phi`` (k, m, 2)."""
-        low = phi[:, self.low, :]
-        return np.einsum("kmc,kmd->kcd", low, low)

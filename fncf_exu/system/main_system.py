@@ -1095,17 +1095,7 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         if status == kernels.REFRESH or (status == kernels.NOT_CONVERGED and not fresh):
             fresh_needed = True
             continue
-        if status == kernels.TOO_LARGE:
-            what = (f"the deflection bound Σ|δ_k| max|φ_k| exceeds maximumDeflection by a factor {norms[2]:.3g}: "
-                    f"far outside the small-deformation range of a linear modal body (running away?)")
-        elif status == kernels.CONSTRAINTS_VIOLATED:
-            what = (f"converged increments but constraint residual {norms[1]:.3e} > newton.constraintTolerance="
-                    f"{nt.constraintTolerance:g} (the solution is running away)")
-        elif status == kernels.NOT_FINITE:
-            what = "Newton increment is not finite"
-        else:
-            what = f"Newton did not converge in {nt.maxIterations} iterations"
-        raise solver._diverged(what, i + 1, times[i], [tuple(norms)], problem)
+        _raise_status(solver, status, norms, i, times, problem)
     if tables.error is not None:
         raise tables.error
     return problem, q, v, a, acc, lam, i
