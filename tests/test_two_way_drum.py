@@ -114,3 +114,22 @@ def test_two_way_sub_cycles_the_records(tmp_path):
                                      t_end=0.01, rerun=False, progress=False))
     assert arrays["t"].size == 50 and arrays["t"][0] == pytest.approx(2e-4)
     assert summary["energy_audit"]["drive_work_j"] == pytest.approx(0.0, abs=1e-12)     # rotor at rest until 0.2 s
+
+
+def test_cli_two_way_drum_with_a_variable_basis_over_the_integrated_modes(tmp_path):
+    """The basis spans the modes the FNCF body integrates (ω·dt ≤ 1), not --modes: its mean active count is
+    reported from the run and is at most that many."""
+    import json
+    from fncf_exu.app.cli import main
+    out = tmp_path / "var"
+    assert main(["run", "rotor-drum", "--basis", "variable", "--modes", "10", "--t-end", "0.02", "--no-rerun",
+                 "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert 0 < summary["mean_active_modes"] <= summary["low_modes"] < summary["modes"]
+
+
+def test_a_basis_of_the_wrong_size_is_refused(rotor10):
+    from fncf_exu.errors import SettingsError
+    from fncf_exu.solvers.basis import VariableBasis
+    with pytest.raises(SettingsError, match="the basis has 10 modes; the integrated body has"):
+        FNCFStructure(rotor10, RotorDrive(), 1e-4, 0.02, t_end=0.01, basis=VariableBasis(10, threshold_rel=1e-3))

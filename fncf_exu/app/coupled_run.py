@@ -100,7 +100,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     geometry = RotorGeometry()
     every = substeps(options.dt, options.dem_dt)
     structure = FNCFStructure(model, options.make_drive(), options.dem_dt, options.damping()[0], t_end=options.t_end,
-                              basis=options.make_basis() if options.basis == "variable" else None)
+                              basis=options.make_basis if options.basis == "variable" else None)
     start = time.perf_counter()
     drum = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry,
                        initial_sphere_positions(settings, geometry), options.coupling_mode(),
@@ -108,7 +108,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     setup = time.perf_counter() - start
     start = time.perf_counter()                   # wall_time_s: the loop (as pymunk alone's in tools/bench_drum.py)
     rec = {"t": [], "probe_deflection": [], "delta": [], "force": [], "peak_force": [], "drive_torque": [],
-           "support": []}
+           "support": [], "n_active": []}
     frames = []
     next_frame = [0.0]
     acc = [0.0, 0.0, 0.0, structure.drive_impulse]       # impulse x, y, peak force, drive impulse at the last record
@@ -130,6 +130,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
         rec["peak_force"].append(acc[2])
         drive = structure.drive_impulse
         rec["drive_torque"].append((drive - acc[3]) / h)
+        rec["n_active"].append(structure.active_modes.size)
         acc[:] = [0.0, 0.0, 0.0, drive]
         if d.t >= next_frame[0] - 1e-12:
             pts, imp = last["points"], last["impulses"]
@@ -154,7 +155,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     settle = arrays["t"] <= 0.2
     summary = {
         "scenario": "rotor-drum", "coupling": options.coupling_mode(),
-        "structure": "linear modal body, exact propagator; unresolved modes quasi-static (SPEC §13)",
+        "structure": "the FNCF body, stepped with the DEM; unresolved modes (omega*dt > 1) quasi-static (SPEC §13)",
         "modes": options.modes, "low_modes": int(np.sum(structure.low)), "dt_s": options.dt, "dem_dt_s": options.dem_dt,
         "t_end_s": options.t_end, "steps": n, "seed": options.seed, "damping_ratio": options.damping()[0],
         "material": options.material, "drive": options.drive, "probe_node": PROBE_NODE,
@@ -169,7 +170,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
         "structure_wall_time_s": drum.wall_time["structure"], "proxy_bodies": len(drum.proxies),
         "coupling_split_s": {k: drum.wall_time[k] for k in ("proxies", "contacts", "books")},
         "books_every_steps": drum.books_every, "mean_placed_proxies": drum.proxy_steps / max(drum.n_steps, 1),
-        "mean_active_modes": float(m),
+        "mean_active_modes": float(np.mean(arrays["n_active"])) if n else 0.0,   # of the integrated (low) modes
     }
     if out_dir is not None:
         out = Path(out_dir)

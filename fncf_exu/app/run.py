@@ -187,13 +187,15 @@ class RunOptions:
             raise SettingsError(f"rotor-spin needs t_end > the {SPIN_RAMP_S} s ramp, got {self.t_end!r}")
         self.make_basis()
 
-    def make_basis(self):
+    def make_basis(self, modes=None):
+        """The run's basis over ``modes`` modes (default: --modes)."""
         from fncf_exu.solvers.basis import FixedBasis, VariableBasis
+        modes = self.modes if modes is None else modes
         if self.basis == "fixed":
-            return FixedBasis(self.modes)
+            return FixedBasis(modes)
         rel = self.threshold_rel if (self.threshold_rel is not None or self.threshold_abs is not None) else \
             DEFAULT_THRESHOLD_REL
-        return VariableBasis(self.modes, threshold_abs=self.threshold_abs, threshold_rel=rel, energy=self.energy,
+        return VariableBasis(modes, threshold_abs=self.threshold_abs, threshold_rel=rel, energy=self.energy,
                              reactivation=self.reactivation, dwell_periods=self.dwell_periods,
                              hysteresis=self.hysteresis)
 

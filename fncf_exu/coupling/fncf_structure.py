@@ -34,7 +34,8 @@ DEFAULT_SPECTRAL_RADIUS = 1.0      # no numerical dissipation: the books close (
 class FNCFStructure(ModalBoundary):
     """``model`` (2D :class:`~fncf_exu.fem.modal.ModalModel`) pinned at its reference point, its angle prescribed by
     ``drive``; modal damping ratio ``damping_ratio``; ``t_end`` the horizon (steps are tabulated once);
-    ``basis`` None (all modes) or a VariableBasis; starts from the static state of t = 0 (SolveStatic)."""
+    ``basis`` None (all modes), a VariableBasis over the integrated modes, or a function of their count that
+    makes one; starts from the static state of t = 0 (SolveStatic)."""
 
     def __init__(self, model, drive, dt, damping_ratio=0.0, low_mode_limit=1.0, t_end=1.0, basis=None,
                  spectral_radius=DEFAULT_SPECTRAL_RADIUS, form="compact", static_start=True, unresolved="quasi-static"):
@@ -79,6 +80,11 @@ class FNCFStructure(ModalBoundary):
         settings.maximumDeflection = 10.0          # the coupling reports deflections; no run-away guard here
         if static_start:
             fs.SolveStatic(mbs, settings)
+        if callable(basis):
+            basis = basis(self.n_body)
+        if basis is not None and getattr(basis, "n_modes", self.n_body) != self.n_body:
+            raise SettingsError(f"the basis has {basis.n_modes} modes; the integrated body has {self.n_body} (the modes "
+                                f"with omega*dt <= {low_mode_limit!r})")
         self.solver = DynamicSolver(mbs, settings, basis).InitializeSolver()
         obj = mbs.objects[self.body]
         self._lay = obj.body.layout(None)

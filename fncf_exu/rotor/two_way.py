@@ -1,5 +1,6 @@
 """The drum with the spheres meeting the deformed rotor (SPEC §13): rigid, one-way or two-way coupling of a
-pymunk space with a :class:`~fncf_exu.coupling.modal_structure.ModalStructure`, and the energy books.
+pymunk space with a modal structure (:class:`~fncf_exu.coupling.fncf_structure.FNCFStructure`, the FNCF body; or
+the reference :class:`~fncf_exu.coupling.modal_structure.ModalStructure`), and the energy books.
 
 * ``rigid``: the kinematic, undeformed rotor of :class:`~fncf_exu.rotor.drum.DrumDEM`; the structure is not loaded.
 * ``one-way``: the same kinematic rotor; its contact impulses load the structure as forces over the same step.
@@ -80,8 +81,8 @@ class RotorPieces:
 
 
 class CoupledDrum:
-    """Spheres (``positions``) in a pymunk space with the rotor of ``structure`` (a ModalStructure of the rotor
-    mesh ``mesh``), coupled as ``coupling``. ``wall``: add the drum wall. ``rotor_contact``: (elasticity,
+    """Spheres (``positions``) in a pymunk space with the rotor of ``structure`` (an FNCFStructure or ModalStructure of
+    the rotor mesh ``mesh``), coupled as ``coupling``. ``wall``: add the drum wall. ``rotor_contact``: (elasticity,
     friction) of the rotor's shapes (pymunk multiplies them with the sphere's); None: as DrumDEM."""
 
     def __init__(self, settings, structure, mesh, geometry, positions, coupling="two-way", wall=True,
