@@ -260,15 +260,22 @@ def projection_inverse(q, F, P, pconst, Ainv, A_work):
         pos[a] = Z[a]
     for r in range(nc):
         pos[nz + r] = nq + r
-    for a in range(nr):
-        for b in range(nr):
-            Ainv[R[a], R[b]] = top[a, b]
-        for b in range(m):
-            Ainv[R[a], pos[b]] = -WS[a, b]
-            Ainv[pos[b], R[a]] = -WS[a, b]
-    for a in range(m):
-        for b in range(m):
-            Ainv[pos[a], pos[b]] = Sinv[a, b]
+    _scatter_blocks(Ainv, R, pos, top, WS, np.ascontiguousarray(WS.T), Sinv)
+
+
+@njit(cache=True)
+def _scatter_blocks(out, pk, pb, top, upper, lower, Sinv):
+    """A block inverse from its Schur complement, written to its places: out[pk, pk] = top,
+    out[pk, pb] = −upper, out[pb, pk] = −lower, out[pb, pb] = Sinv."""
+    for a in range(pk.size):
+        for b in range(pk.size):
+            out[pk[a], pk[b]] = top[a, b]
+        for b in range(pb.size):
+            out[pk[a], pb[b]] = -upper[a, b]
+            out[pb[b], pk[a]] = -lower[b, a]
+    for a in range(pb.size):
+        for b in range(pb.size):
+            out[pb[a], pb[b]] = Sinv[a, b]
 
 
 @njit(cache=True)
@@ -1303,15 +1310,7 @@ def set_inverse(G, S_old, S_new, T, G_full, from_template):
     pb = np.empty(nB, dtype=np.int64)
     for a in range(nB):
         pb[a] = pos_new[B[a]]
-    for a in range(nK):
-        for b in range(nK):
-            out[pk[a], pk[b]] = top[a, b]
-        for b in range(nB):
-            out[pk[a], pb[b]] = -XS[a, b]
-            out[pb[b], pk[a]] = -SY[b, a]
-    for a in range(nB):
-        for b in range(nB):
-            out[pb[a], pb[b]] = Sinv[a, b]
+    _scatter_blocks(out, pk, pb, top, XS, SY, Sinv)
     return out, 0
 
 
