@@ -61,7 +61,7 @@ def projection_accuracy(model, sweeps, n_states=20):
 
 
 def compiled_projection(solver, problem, t1, q, v, a, acc, lam, c_acc, sweeps):
-    """The kernel's projection branch of ``integrate`` at one state, in place (frame reuse or refined)."""
+    """The kernel's projection branch of ``integrate`` at one state, in place (frame reuse, exact factors, or refined)."""
     from fncf_exu.solvers import kernels
     mbs, P, nq, nc = problem.mbs, problem.kernel_data(), q.size, lam.size
     F = np.ascontiguousarray(problem.F(t1), dtype=float)
@@ -69,13 +69,20 @@ def compiled_projection(solver, problem, t1, q, v, a, acc, lam, c_acc, sweeps):
     F2 = np.ascontiguousarray(mbs.function_accelerations(t1), dtype=float)
     q = np.array(q, dtype=float)
     g, d, y = np.empty(nc), np.empty(nq + nc), np.empty(nq + nc)
-    if problem._rot[0] < 0:
+    pconst = kernels.projection_constants(P, nq, True)
+    if problem._rot[0] < 0 and pconst[0][0] <= 0.0:
         Ainv = solver.projection_inverse(problem, t1, q).copy()
         A_work = np.empty((nq + nc, nq + nc))
-        pconst = kernels.projection_constants(P, nq, True)
         for level in range(2):
             kernels._project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1, F2, P, Ainv, A_work,
                                            True, acc, c_acc, g, d, y, 8 + sweeps, pconst, np.empty(2 * nq + nc))
+        return
+    if problem._rot[0] < 0:
+        pw = kernels.projection_work(nq, nc, pconst)
+        kernels.projection_factor(q, F, P, pconst, pw)
+        for level in range(2):
+            kernels._project_level_direct(v if level == 0 else a, lam, level, q, v, F, F1, F2, P, pconst, pw, True,
+                                          acc, c_acc, g)
         return
     Pc, frame, split = solver.projection_columns(problem, t1, q)
     px, py = problem._px, problem._py

@@ -14,15 +14,19 @@ from numba import njit
 
 CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE = 0, 1, 2, 3, 4, 5
 DONE, SELECT = 10, 11
-# without frame reuse a refresh (Schur complement, :func:`schur_inverse`) costs a few iterations: refresh a
-# stale matrix already at this contraction, below newton.modifiedNewtonContractivity (7.6 → 5.5 iterations per
-# step on pendulum-flexible)
-STALE_REFRESH_CONTRACTION = 0.1
+# without frame reuse a stale matrix is refreshed (Schur complement, :func:`schur_inverse`) once the iterations
+# it has cost beyond a fresh one's since its last refresh add up to a refresh's price (rent or buy: at most twice
+# the best schedule's cost), or at once when it contracts worse than this. Measured on slider-crank-flexible: a
+# refresh 31 µs, an iteration 2.5 µs. A fixed contraction threshold cannot serve both multibody scenarios:
+# 0.03 is best for pendulum-flexible and 0.3 for slider-crank-flexible.
+STALE_REFRESH_CONTRACTION = 0.5
+REFRESH_COST_ITERATIONS = 12.0
 # a stale matrix without frame reuse converges linearly: stop only when the estimated remaining error, contraction
 # × last increment, is this fraction of the tolerance (the velocity gets γ/(βh) times it; a free rigid spin with
 # the projection: phase error 1.4e-6 → 4.1e-7; +5.5 % / +12 % Newton iterations on pendulum / slider-crank-flexible)
 STALE_REMAINING = 1e-3
-# the refined projection without frame reuse rebuilds its inverse once a sweep contracts less than this
+# where M has no well-conditioned regular block (the 3d form's near-massless coordinates) the projection refines
+# with a stale full inverse instead, rebuilt once a sweep contracts less than this
 PROJECTION_REBUILD_CONTRACTION = 0.5
 
 
@@ -196,7 +200,7 @@ def woodbury_columns(inverse, A, nq, rot_c, rot_s, n_functions):
 
 @njit(cache=True)
 def projection_constants(P, nq, enabled):
-    """(state, M_RR⁻¹, R, Z) for :func:`projection_inverse`: Z the coordinates without mass (rows and columns
+    """(state, M_RR⁻¹, R, Z) for :func:`projection_factor` and :func:`projection_inverse`: Z the coordinates without mass (rows and columns
     of M zero: FNCF δ), R the rest; state[0] = 1 if M_RR is regular, else −1 (full inverses)."""
     M = P[0]
     state = -np.ones(1)
@@ -589,6 +593,152 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
 
 
 @njit(cache=True)
+def projection_work(nq, nc, pconst):
+    """Work of :func:`projection_factor` / :func:`_project_level_direct`: (W, Wᵀ, S, pivots, r_of, y); r_of maps
+    a q position to its row of M_RR⁻¹, a massless one Z[a] to −2 − a."""
+    state, Minv, R, Z = pconst
+    nr, nz = (R.size, Z.size) if state[0] > 0.0 else (0, 0)
+    m = nz + nc
+    r_of = np.full(nq, -1, dtype=np.int64)
+    for a in range(nr):
+        r_of[R[a]] = a
+    for a in range(nz):
+        r_of[Z[a]] = -2 - a
+    return (np.zeros((nr, nc)), np.zeros((nc, nr)), np.zeros((m, m)), np.zeros(m, dtype=np.int64), r_of,
+            np.zeros(m))
+
+
+@njit(cache=True)
+def _lu_in_place(S, piv):
+    """LU with partial pivoting of a small dense S, in place (no LAPACK call, no allocation)."""
+    n = S.shape[0]
+    for c in range(n):
+        p = c
+        big = abs(S[c, c])
+        for r in range(c + 1, n):
+            if abs(S[r, c]) > big:
+                p, big = r, abs(S[r, c])
+        piv[c] = p
+        if p != c:
+            for k in range(n):
+                S[c, k], S[p, k] = S[p, k], S[c, k]
+        d = S[c, c]
+        if d == 0.0:
+            continue                               # singular: the solve gives inf/nan, the step check reports it
+        for r in range(c + 1, n):
+            f = S[r, c] / d
+            if f != 0.0:
+                S[r, c] = f
+                for k in range(c + 1, n):
+                    S[r, k] -= f * S[c, k]
+            else:
+                S[r, c] = 0.0
+
+
+@njit(cache=True)
+def _lu_solve(S, piv, y):
+    n = S.shape[0]
+    for c in range(n):
+        p = piv[c]
+        if p != c:
+            y[c], y[p] = y[p], y[c]
+    for r in range(n):
+        s = y[r]
+        for k in range(r):
+            s -= S[r, k] * y[k]
+        y[r] = s
+    for r in range(n - 1, -1, -1):
+        s = y[r]
+        for k in range(r + 1, n):
+            s -= S[r, k] * y[k]
+        y[r] = s / S[r, r]
+
+
+@njit(cache=True)
+def projection_factor(q, F, P, pconst, pw):
+    """The exact projection's factors at q, once per step for both levels: with M_RR⁻¹ constant (natural
+    coordinates), W = M_RR⁻¹ C_Rᵀ from C_q's sparse terms (nnz · nr) and the LU of the Schur complement
+    S = [[0, C_Zᵀ], [C_Z, −C_R W]] ((nz + nc)², z the massless coordinates; M_RR regular: pconst's state > 0).
+    Loops written out: a call per term costs more than its work (numba passes and reference-counts every
+    array of a call: 13 → 0.5 µs for W on pendulum-flexible)."""
+    state, Minv, R, Z = pconst
+    W, Wt, S, piv, r_of, y = pw
+    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
+    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    nc, nr, nz = W.shape[1], R.size, Z.size
+    nquad = cq_row.size
+    Wt[:, :] = 0.0                     # Wᵀ[r] += C[r, j] M_RR⁻¹[j]: rows of the symmetric M_RR⁻¹, contiguous
+    for t in range(2 * nquad + cl_row.size):
+        if t < 2 * nquad:
+            u = t >> 1
+            row = cq_row[u]
+            j, k = (cq_j[u], cq_k[u]) if (t & 1) == 0 else (cq_k[u], cq_j[u])
+            c = cq_coef[u] * q[k]
+        else:
+            u = t - 2 * nquad
+            row, j = cl_row[u], cl_j[u]
+            c = cl_coef[u] * F[cl_fn[u]]
+        b = r_of[j]
+        if b >= 0:
+            for a in range(nr):
+                Wt[row, a] += c * Minv[b, a]
+    for a in range(nr):
+        for k in range(nc):
+            W[a, k] = Wt[k, a]
+    S[:, :] = 0.0                      # S[nz + r, nz:] −= C[r, j] W[j]; C_Z into its two blocks
+    for t in range(2 * nquad + cl_row.size):
+        if t < 2 * nquad:
+            u = t >> 1
+            row = cq_row[u]
+            j, k = (cq_j[u], cq_k[u]) if (t & 1) == 0 else (cq_k[u], cq_j[u])
+            c = cq_coef[u] * q[k]
+        else:
+            u = t - 2 * nquad
+            row, j = cl_row[u], cl_j[u]
+            c = cl_coef[u] * F[cl_fn[u]]
+        b = r_of[j]
+        if b >= 0:
+            for k in range(nc):
+                S[nz + row, nz + k] -= c * W[b, k]
+        elif b <= -2:
+            S[nz + row, -2 - b] += c
+            S[-2 - b, nz + row] += c
+    _lu_in_place(S, piv)
+
+
+@njit(cache=True)
+def _project_level_direct(x, lam, g_of, q, v, F, F1, F2, P, pconst, pw, with_lam, acc, c_acc, g):
+    """x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)] in one exact solve with the factors of
+    :func:`projection_factor`: S [Δx_Z; μ] = [0; −g], Δx_R = −W μ; at the acceleration level μ corrects λ
+    and acc follows q̈."""
+    state, Minv, R, Z = pconst
+    W, Wt, S, piv, r_of, y = pw
+    nq, nc = x.size, g.size
+    gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
+    if gmax <= 1e-15 * xmax:
+        return
+    nz = Z.size
+    y[:nz] = 0.0
+    for i in range(nc):
+        y[nz + i] = -g[i]
+    _lu_solve(S, piv, y)
+    for a in range(nz):
+        x[Z[a]] += y[a]
+        if g_of == 1:
+            acc[Z[a]] += c_acc * y[a]
+    for a in range(R.size):
+        s = 0.0
+        for k in range(nc):
+            s -= W[a, k] * y[nz + k]
+        x[R[a]] += s
+        if g_of == 1:
+            acc[R[a]] += c_acc * s
+    if g_of == 1 and with_lam:
+        for i in range(nc):
+            lam[i] += y[nz + i]
+
+
+@njit(cache=True)
 def _rotate(x, px, py, phi):
     c, s = np.cos(phi), np.sin(phi)
     for i in range(px.size):
@@ -619,7 +769,7 @@ def work_arrays(nq, nc, n_lin):
     """Work arrays of :func:`newton_step`; ``n_lin``: entries of the loads linear in q (P[25].size)."""
     n = nq + nc
     return (np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4),
-            np.empty((nq, nq)), np.zeros(1), np.empty(n_lin))
+            np.empty((nq, nq)), np.zeros(3), np.empty(n_lin))
 
 
 @njit(cache=True)
@@ -765,8 +915,9 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     group: 0 for frame coordinates, 1 for flexible ones (convergence is judged per group).
     Without frame reuse a stale ``Jinv`` is rebuilt here, in place, at the current iterate (norms[3] counts
     the rebuilds); with it, REFRESH hands that to the caller, which keeps the frame-rotation cache.
-    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms, A0⁻¹, its state, the
-    linear loads' entries) of :func:`work_arrays`, reused across steps.
+    ``active_fns``: :func:`active_functions` of F; ``work``: (rhs, q, v, dx, res, c, norms, A0⁻¹, [its state,
+    iterations beyond a fresh matrix's since the last refresh, the iterations of the first step after it (−1:
+    not yet seen)], the linear loads' entries) of :func:`work_arrays`, reused across steps.
     """
     rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
@@ -781,6 +932,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     lu_row, lu_j = P[25], P[26]      # the loads linear in q, per distinct entry: lin (once per step)
     _linear_loads(F, active_fns, P, lin)
     err_prev = np.inf
+    refreshed = fresh
     norms[:] = 0.0
     a_in = dx[:nq]                 # W ≠ 0: the inertial q̈ (dx is free until the solve)
     for it in range(1, max_iter + 1):
@@ -866,9 +1018,17 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         contraction = err / err_prev if err_prev > 0.0 else 0.0     # err_prev 0: nothing moved
         if err <= 1.0 and gmax <= ctol and (it > 1 or fresh or rot_c >= 0) and (
                 fresh or rot_c >= 0 or contraction * err <= STALE_REMAINING):
+            if rot_c < 0:
+                if refreshed:                           # the next step counts a fresh matrix's iterations
+                    a0_state[1], a0_state[2] = 0.0, -1.0
+                elif a0_state[2] < 0.0:
+                    a0_state[2] = it
+                else:
+                    a0_state[1] += max(0.0, it - a0_state[2])
             return CONVERGED, it, norms
         err_prev = err
-        if (contraction > contractivity or (rot_c < 0 and contraction > STALE_REFRESH_CONTRACTION)) and not fresh:
+        if not fresh and (contraction > contractivity or (rot_c < 0 and (
+                contraction > STALE_REFRESH_CONTRACTION or a0_state[1] >= REFRESH_COST_ITERATIONS))):
             if rot_c >= 0:
                 return REFRESH, it, norms
             for i in range(nq):        # the iterate's q, λ: rebuild the matrix there
@@ -881,6 +1041,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
                 Jinv[:, :] = np.linalg.inv(J)
             norms[3] += 1.0
             fresh = True
+            refreshed = True
             err_prev = np.inf
     return NOT_CONVERGED, max_iter, norms
 
@@ -934,7 +1095,9 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     rec = (δ, δ̇, active, residual, energy, q positions, q record, v record, λ positions, λ record).
     projection = (Pc = [[M, C_qᵀ], [C_q, 0]]⁻¹[:, nq:], its frame angle, F' table, F'' table, q pairs, λ pairs,
     [project, sweeps, project λ]): after each converged step q̇ and (q̈, λ) are projected onto the velocity and
-    acceleration constraints (SPEC §10; without frame reuse a stale Pc is rebuilt here).
+    acceleration constraints (SPEC §10): with frame reuse from the rotated Pc; without it in one exact solve per
+    level from the step's own factors (:func:`projection_factor`), or, where M has no well-conditioned regular
+    block, by refinement with Pc the full inverse, rebuilt here when stale.
     """
     Pc, frame_p_arr, F1_table, F2_table, qpx, qpy, cpx, cpy, pflags, split = projection
     project, sweeps, with_lam = pflags[0] != 0, pflags[1], pflags[2] != 0
@@ -971,10 +1134,13 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     c_work = np.empty(nc)
     g_work = np.empty(nc)
     d_work = np.empty(nq + nc)
+    refine = project and ints[0] < 0
+    pconst = projection_constants(P, nq, refine)
+    refine = refine and pconst[0][0] <= 0.0
     d2_work = np.empty(nq + nc)
     w_work = np.empty(2 * nq + nc)
-    A_work = np.empty((nq + nc, nq + nc)) if (project and ints[0] < 0) else np.empty((0, 0))
-    pconst = projection_constants(P, nq, project and ints[0] < 0)
+    A_work = np.empty((nq + nc, nq + nc)) if refine else np.empty((0, 0))
+    pw = projection_work(nq, nc, pconst) if (project and ints[0] < 0 and not refine) else projection_work(0, 0, pconst)
     z_work = np.empty(r * frame_pos.size)
     f_work = np.empty(m)
     p_work = np.empty(m)
@@ -1010,7 +1176,12 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
                 v[k] = v_base[k] + h * gm * acc[k]
                 a[k] = a_new[k]
         lam[:] = lam_new
-        if project and nc > 0 and ints[0] < 0:
+        if project and nc > 0 and ints[0] < 0 and pconst[0][0] > 0.0:
+            projection_factor(q, F, P, pconst, pw)
+            for level in range(2):
+                _project_level_direct(v if level == 0 else a, lam, level, q, v, F, F1_table[i], F2_table[i], P,
+                                      pconst, pw, with_lam, acc, c_acc, g_work)
+        elif project and nc > 0 and ints[0] < 0:
             for level in range(2):
                 refreshes += _project_level_refined(v if level == 0 else a, lam, level, q, v, F, F1_table[i],
                                                     F2_table[i], P, Pc, A_work, with_lam, acc, c_acc, g_work,
