@@ -66,6 +66,7 @@ class PrescribedRotation:
         rho = mbs.coordinate_index(self.body)[obj.rotation_index()]
         cos, sin = self.functions()
         f_cos, f_sin = asm.function(cos), asm.function(sin)
+        self.function_indices = (f_cos, f_sin)     # the co-rotational step's W = θ̇ from their tables
         self.rows = row = asm.new_rows(1, self)[0]
         asm.constraint_linear(row, rho[1], 1.0, f_cos)
         asm.constraint_linear(row, rho[0], -1.0, f_sin)

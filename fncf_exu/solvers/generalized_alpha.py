@@ -67,6 +67,11 @@ class GeneralizedAlphaSettings:
     # a fixed point (no numerical loss of ω at ρ∞ < 1). Only where the frame rotation is free (no
     # PrescribedRotation): driven systems take the landed path (W = 0) bitwise unchanged. False: the landed scheme.
     corotationalFrame: bool = True
+    # The same for a driven frame (one PrescribedRotation), W = the drive's θ̇ at the step's end: the Newmark/α
+    # relations are then exact for the prescribed rigid rotation and the constraint directions do not turn in that
+    # frame (SPEC §10: no coupling of the spurious mode), so the map is stable without the projection's extra damping.
+    # False: the landed driven step (W = 0).
+    corotationalDrive: bool = True
 
     def validate(self):
         self.coefficients()
@@ -162,7 +167,7 @@ class GeneralizedAlpha:
         beta_p = (1 - am) / (bt * h * h * (1 - af))        # ∂a/∂q along the step
         gamma_p = gm / (bt * h)                             # ∂v/∂q
         c_acc = (1 - af) / (1 - am)
-        W = self.corotational_rate(problem, state)
+        W = self.corotational_rate(problem, state, t1)
         if W != 0.0:
             q_base, v_base, acc_base, a = self._corotational_bases(problem, state, h, W)
         else:
@@ -200,8 +205,11 @@ class GeneralizedAlpha:
             rhs = -np.concatenate([r, beta_p * g])
             if not np.all(np.isfinite(rhs)):
                 raise self._diverged("residual is not finite", step_index, t1, norms, problem)
+            exact_corot = W != 0.0 and not self.newton.useModifiedNewton
             if lu is None:
                 J = self._iteration_matrix(problem, t1, q, lam, beta_p)
+                if exact_corot:         # ∂(x, ẋ, ẍ)/∂ÿ of the turning frame: exact Newton (complex-step maps)
+                    J = self._corotational_matrix(problem, J, h, W, beta_p, c_acc)
                 lu = la.lu_factor(J, check_finite=False)
                 frame_angle = problem.frame_angle(q)
                 self.stats.factorizations += 1
@@ -209,10 +217,10 @@ class GeneralizedAlpha:
                     self.cache.put(key, (lu, frame_angle))
                 fresh = True
             # the equations are equivariant under a rotation of the frame: J(θ) = T J(θ₀) Tᵀ
-            phi = problem.frame_angle(q) - frame_angle
+            phi = 0.0 if exact_corot else problem.frame_angle(q) - frame_angle
             dx = problem.rotate(la.lu_solve(lu, problem.rotate(rhs, -phi), check_finite=False), phi)
             da, dlam = dx[:nq], dx[nq:]
-            if W != 0.0:               # ∂q/∂ÿ ≈ h²βc R(Wh): the W = 0 matrix as a modified-Newton matrix
+            if W != 0.0 and not exact_corot:   # ∂q/∂ÿ ≈ h²βc R(Wh): the W = 0 matrix as a modified-Newton matrix
                 da = self._rotate_pairs(problem, da, -W * h)
             a = a + da
             lam = lam + dlam
@@ -249,8 +257,10 @@ class GeneralizedAlpha:
         return State(t1, q, v, a, acc, lam, residual)
 
     # ---- the co-rotational step (SPEC §10 free spin) ------------------------------------------------------
-    def corotational_rate(self, problem, state):
-        """W: the free frame's spin at the step start (0: the landed scheme, also for a driven frame)."""
+    def corotational_rate(self, problem, state, t1=None):
+        """W: the free frame's spin at the step start, a driven frame's θ̇(t1) (0: the landed scheme)."""
+        if self.alpha_settings.corotationalDrive and getattr(problem, "driven_frame", False) and t1 is not None:
+            return problem.drive_rate(t1)
         if not (self.alpha_settings.corotationalFrame and getattr(problem, "free_frame", False)):
             return 0.0
         c, s = problem._rot
@@ -300,6 +310,26 @@ class GeneralizedAlpha:
         jyd = self._jw(problem, yd1, W)[0]
         R = lambda x: self._rotate_pairs(problem, x, W * h)     # noqa: E731
         return R(y1), R(yd1 + jy), R(acc1 + 2 * jyd - py_), R(u + 2 * jyd - py_)
+
+    def _corotational_matrix(self, problem, J, h, W, beta_p, c_acc):
+        """The exact Newton matrix in ÿ of the turning frame from the W = 0 one, J = [[M + (K_t + γ'D)/β', C_qᵀ],
+        [C_q, 0]] at x: ∂x/∂ÿ = R/β', ∂ẋ/∂ÿ = R(hγc + WJ/β'), ∂ẍ/∂ÿ = R(1 + 2WJhγc − W²P/β') on the pairs."""
+        nq = problem.nq
+        px, py = self._q_pairs(problem)
+        I = np.eye(nq)
+        R = np.column_stack([self._rotate_pairs(problem, e, W * h) for e in I])
+        Jm = np.zeros((nq, nq))
+        Jm[py, px], Jm[px, py] = 1.0, -1.0
+        P = np.zeros((nq, nq))
+        P[px, px] = P[py, py] = 1.0
+        hgc = h * self.gamma * c_acc
+        M, D = problem.mass, problem.damping
+        Kt = (J[:nq, :nq] - M) * beta_p - hgc * beta_p * D        # K_t (γ' D / β' = hγc D)
+        out = J.astype(np.result_type(J, R), copy=True)
+        out[:nq, :nq] = (M @ R @ (I + 2 * W * hgc * Jm - W * W / beta_p * P) + D @ R @ (hgc * I + W / beta_p * Jm)
+                         + Kt @ R / beta_p)
+        out[nq:, :nq] = J[nq:, :nq] @ R
+        return out
 
     def h_of(self, beta_p):
         """The step size of a β'."""

@@ -922,8 +922,9 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     Returns (status, i, iterations, norms, previous_total): DONE after step i1-1; SELECT after step i
     when the basis may change its active set (the Python basis decides); REFRESH / NOT_CONVERGED /
     NOT_FINITE before step i, with the state left at step i-1.
-    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f], ints optionally by [co-rotational] (a free
-    frame: each step in the frame turning at its spin, :func:`corotational_bases`).
+    ints, floats: as :func:`newton_step`, floats extended by [α_m, α_f], ints optionally by [co-rotational (1: a
+    free frame, each step in the frame turning at its spin, :func:`corotational_bases`; 2: a driven frame, turning at
+    the drive's θ̇), the drive's cos θ and sin θ function indices].
     selection = [rule (0 none, 1 predictive, 2 seed), threshold_abs, threshold_rel, previous total energy,
     hysteresis (predictive: drop below threshold / hysteresis), constraint tolerance]; a converged step
     whose constraints exceed the tolerance (CONSTRAINTS_VIOLATED) or whose deflection bound Σ|δ_k| max|φ_k|
@@ -953,6 +954,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     step_floats[:11] = floats[:11]
     step_ints = ints.copy()
     corot = ints.size > 4 and ints[4] != 0 and ints[0] >= 0
+    driven = corot and ints[4] == 2 and ints.size > 6      # a driven frame: W = θ̇ of the drive at the step's end
     rc, rs = ints[0], ints[1]
     a_new = np.empty(nq)
     lam_new = np.empty(nc)
@@ -980,7 +982,10 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     p_work = np.empty(m)
     for i in range(i0, i1):
         W = 0.0
-        if corot:
+        if driven:                 # cos θ (sin θ)' − sin θ (cos θ)' = θ̇ (exactly 0 at rest: the landed step)
+            fc, fs = ints[5], ints[6]
+            W = F_table[i, fc] * F1_table[i, fs] - F_table[i, fs] * F1_table[i, fc]
+        elif corot:
             W = (q[rc] * v[rs] - q[rs] * v[rc]) / (q[rc] * q[rc] + q[rs] * q[rs])
         step_floats[11] = W
         if W != 0.0:

@@ -427,8 +427,25 @@ class Problem:
         else:
             self._px = self._py = np.zeros(0, dtype=np.int64)
             self._rot = (-1, -1)
-        # the frame's rotation is free (no PrescribedRotation): generalizedAlpha.corotationalFrame applies
+        # the frame's rotation is free (no PrescribedRotation): generalizedAlpha.corotationalFrame applies; driven
+        # (one PrescribedRotation): generalizedAlpha.corotationalDrive, W = θ̇ from the drive's cos/sin functions
         self.free_frame = rot is not None and _frame_motion(mbs)[1] is None
+        item = _drive_item(mbs)
+        self.driven_frame = rot is not None and item is not None and hasattr(item, "function_indices")
+        self.drive_functions = tuple(int(f) for f in item.function_indices) if self.driven_frame else (-1, -1)
+
+    def corotational_ints(self, alpha_settings):
+        """[mode, cos θ function, sin θ function] of the compiled loop (kernels.integrate): mode 0 the landed
+        step, 1 a free frame (W its spin), 2 a driven frame (W = θ̇)."""
+        mode = (1 if alpha_settings.corotationalFrame and self.free_frame else
+                2 if alpha_settings.corotationalDrive and self.driven_frame else 0)
+        return [mode, *self.drive_functions]
+
+    def drive_rate(self, t):
+        """θ̇(t) of the driven frame as the compiled loop forms it: cos θ (sin θ)' − sin θ (cos θ)'."""
+        fc, fs = self.drive_functions
+        F, F1 = self.F(t), self.mbs.function_rates(t)
+        return F[fc] * F1[fs] - F[fs] * F1[fc]
 
     # ---- the protocol of fncf_exu.solvers.generalized_alpha ---------------------------------------
     def F(self, t):
@@ -691,6 +708,13 @@ def _frame_derivatives(spec, theta):
     d2 = np.zeros((spec.d, spec.d))
     d2[:2, :2] = [[-c, s], [-s, -c]]
     return _rotation_rate(spec, theta), d2.flatten(order="F")
+
+
+def _drive_item(mbs):
+    """The PrescribedRotation of the basis body, or None."""
+    b = mbs.basis_body
+    drives = [o for o in mbs.objects if isinstance(o, PrescribedRotation) and o.body == b]
+    return drives[0] if drives else None
 
 
 def _frame_motion(mbs):
@@ -1057,8 +1081,8 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
         P = problem.kernel_data()
         nt = solver.newton
-        corot = bool(solver.alpha_settings.corotationalFrame and problem.free_frame)
-        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, corot], dtype=np.int64)
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh,
+                         *problem.corotational_ints(solver.alpha_settings)], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                            nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
@@ -1161,8 +1185,8 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
             A_T, Ainv = np.zeros((0, 0)), np.zeros((0, 0))
             d = _projection_data(solver, problem, times[i], q, tables)
             proj_f = (d[1], d[2], d[3], d[8], d[0], d[9])
-        corot = bool(solver.alpha_settings.corotationalFrame and problem.free_frame)
-        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, corot], dtype=np.int64)
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh,
+                         *problem.corotational_ints(solver.alpha_settings)], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                            nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
