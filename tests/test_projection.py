@@ -1,5 +1,7 @@
-"""The velocity/acceleration projection of SPEC §10: the one-step map is stable at any spin, ρ∞ and dt,
-the landed scheme is not (so the map sees the instability), and a free spin keeps its angular velocity."""
+"""The velocity/acceleration projection of SPEC §10 with the co-rotational driven frame (the default,
+generalizedAlpha.corotationalDrive): the one-step map is stable at any spin below the critical speed, ρ∞ and dt;
+the landed scheme is not, nor is the projection alone at 10 modes and Ωh ≥ 0.5 or for the 3d tilt pair (so the map
+sees each instability), and a free spin keeps its angular velocity."""
 import runpy
 from pathlib import Path
 
@@ -29,14 +31,14 @@ def test_landed_scheme_is_unstable_where_spec_says(smap, rotor10):
 
 
 GRID = {1: [(dt, rpm) for dt in (2.5e-5, 1e-4, 1e-3) for rpm in (100, 1000, 15000)],
-        10: [(2.5e-5, 1000), (2.5e-5, 15000), (1e-4, 1000), (1e-4, 15000), (1e-3, 1000)]}
+        10: [(2.5e-5, 1000), (2.5e-5, 15000), (1e-4, 1000), (1e-4, 15000), (1e-3, 1000), (1e-3, 5000),
+             (1e-3, 15000)]}
 
 
 @pytest.mark.parametrize("modes", [1, 10])
 def test_projected_map_stable_compact(smap, rotor10, modes):
     """Coarse grid over 100–15000 rpm × ρ∞ {0, 0.5, 0.9, 0.99, 1} × dt {2.5e-5, 1e-4, 1e-3}: radius ≤ 1 + 1e-9.
-    (Above the first critical speed, 18 300 rpm, the spinning body is physically unstable: see below; 10 modes
-    at dt 1e-3 and Ωh ≥ 0.5 are not covered by the fix: see the xfail below.)"""
+    (Above the first critical speed, 18 300 rpm, the spinning body is physically unstable: see below.)"""
     model = rotor10.truncated(modes)
     worst = 0.0
     for dt, rpm in GRID[modes]:
@@ -47,10 +49,50 @@ def test_projected_map_stable_compact(smap, rotor10, modes):
     print(f"\ncompact, {modes} modes: max radius − 1 = {worst - 1:.3e}")
 
 
-@pytest.mark.xfail(strict=True, reason="OPEN: 10 modes at dt 1e-3 and 5000 rpm (Ωh 0.52), ρ∞ 0.9: radius 1.31 with "
-                   "the projection (the landed scheme is unstable there too); 1 mode is stable at the same point")
-def test_projected_map_10_modes_large_step(smap, rotor10):
-    assert smap["spectral_radius"](rotor10, "compact", 5000, 0.9, 1e-3) <= 1 + 1e-9
+def test_10_modes_large_step_needs_the_corotational_drive(smap, rotor10):
+    """10 modes, dt 1e-3, 5000 rpm (Ωh 0.52), ρ∞ 0.9: the projection alone has radius 1.31 (the landed scheme
+    1.47); in the frame turning at the drive's θ̇ the constraint directions do not turn and the radius is ≤ 1."""
+    alone = smap["spectral_radius"](rotor10, "compact", 5000, 0.9, 1e-3, scheme="projection")
+    r = smap["spectral_radius"](rotor10, "compact", 5000, 0.9, 1e-3)
+    print(f"\n10 modes, 5000 rpm, dt 1e-3: projection alone r − 1 = {alone - 1:.3e}, default {r - 1:.3e}")
+    assert alone > 1.3
+    assert r <= 1 + 1e-9
+
+
+def test_corotational_drive_damps_like_scalar_generalized_alpha(smap, rotor10):
+    """1 mode, compact, 1000 rpm, dt 1e-4: in the frame turning at the drive's θ̇ the map's flexible pair has the
+    modulus of generalized-α on the scalar oscillator of the spin-softened frequency √(ω² − Ω²) (an independent
+    recursion, this file), where the projection alone adds damping ∝ Ω²h⁴ (SPEC §10)."""
+    model = rotor10.truncated(1)
+    dt = 1e-4
+    for rho in (0.5, 0.9, 0.99):
+        nu = np.sqrt(model.omega[0] ** 2 - (1000 * RPM) ** 2)
+        ref = _scalar_pair_modulus(nu, dt, rho)
+        got = {}
+        for scheme in ("default", "projection"):
+            solver, problem, state = smap["steady_spin_problem"](model, "compact", 1000, rho, dt, scheme=scheme)
+            w = np.linalg.eigvals(smap["one_step_jacobian"](solver, problem, state, dt))
+            got[scheme] = np.max(np.abs(w[np.abs(w.imag) > 1e-6]))
+        print(f"\nρ∞ {rho}: |z| − 1 scalar {ref - 1:.4e}, default {got['default'] - 1:.4e}, "
+              f"projection alone {got['projection'] - 1:.4e}")
+        assert abs(got["default"] - ref) <= 1e-3 * (1 - ref)
+        assert got["projection"] < ref - 0.1 * (1 - ref) or rho < 0.9   # the projection's extra damping shows
+
+
+def _scalar_pair_modulus(nu, h, rho):
+    """|z| of the oscillating pair of Arnold–Brüls generalized-α on ẍ + ν²x = 0 (state x, ẋ, ẍ, acc)."""
+    from fncf_exu.solvers.generalized_alpha import GeneralizedAlphaSettings
+    am, af, g, b = GeneralizedAlphaSettings(spectralRadius=rho).coefficients()
+    c = (1 - af) / (1 - am)
+    J = np.zeros((4, 4))
+    for j, (x, v, a, acc) in enumerate(np.eye(4)):
+        base = (af * a - am * acc) / (1 - am)
+        xb = x + h * v + h * h * ((0.5 - b) * acc + b * base)
+        a1 = -nu ** 2 * xb / (1 + nu ** 2 * h * h * b * c)
+        acc1 = base + c * a1
+        J[:, j] = [xb + h * h * b * c * a1, v + h * ((1 - g) * acc + g * acc1), a1, acc1]
+    w = np.linalg.eigvals(J)
+    return np.max(np.abs(w[np.abs(w.imag) > 1e-12]))
 
 
 def test_above_critical_speed_radius_is_the_physical_growth(smap, rotor10):
@@ -65,14 +107,26 @@ def test_above_critical_speed_radius_is_the_physical_growth(smap, rotor10):
     assert rate == pytest.approx(exact, rel=2e-2)
 
 
-def test_projected_map_3d_in_plane_stable(smap, rotor10):
-    """3d form, 1 mode: the in-plane block of the map (what a planar scene excites) is stable; the
-    out-of-plane tilt block is reported (see README: open, it grows ∝ (Ωh)³ with the projection)."""
+def test_projected_map_3d_stable(smap, rotor10):
+    """3d form, 1 mode: the in-plane block of the map (what a planar scene excites) and the out-of-plane tilt
+    block are stable. The projection alone splits the tilt pair's double eigenvalue radially (∝ h³: +4.8e-8 at
+    1000 rpm, ρ∞ 0.99, dt 1e-4); in the frame turning at the drive's θ̇ the pair is not split."""
     model = rotor10.truncated(1)
-    for rpm, rho, dt in ((1000, 0.99, 1e-4), (8000, 0.9, 1e-4), (1000, 1.0, 1e-4), (15000, 0.5, 1e-3)):
+    alone = smap["spectral_radius_3d_split"](model, 1000, 0.99, 1e-4, scheme="projection")[1]
+    assert alone > 1 + 1e-8
+    for rpm, rho, dt in ((1000, 0.99, 1e-4), (8000, 0.9, 1e-4), (1000, 1.0, 1e-4), (15000, 0.5, 1e-3),
+                         (5000, 0.9, 1e-3), (1000, 0.9, 2.5e-5)):
         inplane, tilt = smap["spectral_radius_3d_split"](model, rpm, rho, dt)
         print(f"\n3d {rpm} rpm ρ∞ {rho} dt {dt:g}: in-plane r − 1 = {inplane - 1:.2e}, tilt r − 1 = {tilt - 1:.2e}")
         assert inplane <= 1 + 1e-9
+        assert tilt <= 1 + 1e-9
+
+
+def test_projected_map_3d_10_modes_large_step(smap, rotor10):
+    """3d form, 10 modes, dt 1e-3, 5000 rpm (Ωh 0.52), ρ∞ 0.9: the whole map (in-plane and tilt) is stable."""
+    r = smap["spectral_radius"](rotor10, "3d", 5000, 0.9, 1e-3)
+    print(f"\n3d, 10 modes, 5000 rpm, dt 1e-3: r − 1 = {r - 1:.3e}")
+    assert r <= 1 + 1e-9
 
 
 def test_free_spin_rho1_keeps_spin(free, rotor10):

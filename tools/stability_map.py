@@ -6,11 +6,14 @@ coordinate, and is rotated back into the moving frame (dG = R(−Ωh) dF), where
 fixed point. The base point is the closed-form steady spin, δ = ω²(Ω² − ω²)⁻¹ΦᵀMX, with consistent
 velocities and accelerations. A radius > 1 means exponential growth of the discrete solution.
 
-    python tools/stability_map.py [--quick] [--modes 1 10] [--forms compact 3d] [--no-projection]
-                                  [--readme]   # also writes benchmarks/stability_map.png
+Schemes: "landed" (plain index-3), "projection" (the velocity/acceleration projection, W = 0), "default"
+(the projection and generalizedAlpha.corotationalDrive: each step in the frame turning at the drive's θ̇).
+
+    python tools/stability_map.py [--quick] [--modes 1 10] [--forms compact 3d]
+                                  [--schemes landed projection default] [--readme]   # also benchmarks/stability_map.png
 
 Writes out/stability_map.{csv,png} (the PNG: max radius over the modes and forms, against spin and
-ρ∞, one panel per dt, fix on and off).
+ρ∞, one panel per dt, one row per scheme).
 """
 import argparse
 import csv
@@ -19,14 +22,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from fncf_exu.items.ramp_drive import ConstantSpin  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from fncf_exu.items.ramp_drive import ConstantSpin  # noqa: E402
 
 RPM = 2 * np.pi / 60
-
-
+SCHEMES = {"landed": (False, False), "projection": (True, False), "default": (True, True)}
 
 
 def _rho_derivatives(spec, theta):
@@ -37,7 +39,14 @@ def _rho_derivatives(spec, theta):
     return rho, rho_d, rho_dd
 
 
-def steady_spin_problem(model, form, rpm, rho_inf, dt, project=True):
+def _scheme(scheme, project):
+    """(projection, co-rotational drive) of a scheme name; ``project`` (old keyword) False alone means landed."""
+    if scheme is None:
+        scheme = "default" if project else "landed"
+    return SCHEMES[scheme]
+
+
+def steady_spin_problem(model, form, rpm, rho_inf, dt, project=True, scheme=None):
     """(solver, problem, state) at the closed-form steady spin; the solver is the numpy reference with exact Newton."""
     import fncf_exu.system as fs
     from fncf_exu.solvers.generalized_alpha import GeneralizedAlpha, GeneralizedAlphaSettings, NewtonSettings, State
@@ -57,7 +66,9 @@ def steady_spin_problem(model, form, rpm, rho_inf, dt, project=True):
     q[lay.delta] = delta
     for x, r in ((q, rho), (v, omega * rho_d), (a, omega ** 2 * rho_dd)):
         x[lay.gamma] = np.outer(delta, r).ravel()
-    alpha = GeneralizedAlphaSettings(spectralRadius=rho_inf, projectVelocityAcceleration=project)
+    project, corot = _scheme(scheme, project)
+    alpha = GeneralizedAlphaSettings(spectralRadius=rho_inf, projectVelocityAcceleration=project,
+                                     corotationalDrive=corot)
     newton = NewtonSettings(relativeTolerance=1e-13, useModifiedNewton=False, maxIterations=40)
     solver = GeneralizedAlpha(alpha, newton, engine="numpy")
     state = solver.initial_state(problem, 0.0, q, v)
@@ -87,16 +98,16 @@ def one_step_jacobian(solver, problem, state, dt, h_cs=1e-30):
     return J
 
 
-def spectral_radius(model, form, rpm, rho_inf, dt, project=True):
-    solver, problem, state = steady_spin_problem(model, form, rpm, rho_inf, dt, project)
+def spectral_radius(model, form, rpm, rho_inf, dt, project=True, scheme=None):
+    solver, problem, state = steady_spin_problem(model, form, rpm, rho_inf, dt, project, scheme)
     J = one_step_jacobian(solver, problem, state, dt)
     return float(np.max(np.abs(np.linalg.eigvals(J))))
 
 
-def spectral_radius_3d_split(model, rpm, rho_inf, dt, project=True):
+def spectral_radius_3d_split(model, rpm, rho_inf, dt, project=True, scheme=None):
     """3d form: (radius of the in-plane block, radius of the out-of-plane block). By the z → −z symmetry
     of a planar body the map does not couple t_z, A[2,0:2], A[0:2,2] (and their γ entries) to the rest."""
-    solver, problem, state = steady_spin_problem(model, "3d", rpm, rho_inf, dt, project)
+    solver, problem, state = steady_spin_problem(model, "3d", rpm, rho_inf, dt, project, scheme)
     J = one_step_jacobian(solver, problem, state, dt)
     lay, nq = problem.lay, state.q.size
     out = np.zeros(nq, dtype=bool)
@@ -115,7 +126,7 @@ def main(argv=None):
     p.add_argument("--quick", action="store_true", help="coarse grid")
     p.add_argument("--modes", type=int, nargs="+", default=[1, 10])
     p.add_argument("--forms", nargs="+", default=["compact", "3d"])
-    p.add_argument("--no-projection", action="store_true", help="only the landed scheme (fix off)")
+    p.add_argument("--schemes", nargs="+", default=list(SCHEMES), choices=list(SCHEMES))
     p.add_argument("--out", default="out")
     p.add_argument("--readme", action="store_true", help="also write benchmarks/stability_map.png")
     args = p.parse_args(argv)
@@ -128,47 +139,49 @@ def main(argv=None):
         rpms = [100, 200, 500, 1000, 2000, 4000, 6000, 8000, 10000, 12500, 15000, 20000]
         rhos = [0.0, 0.25, 0.5, 0.7, 0.8, 0.85, 0.9, 0.95, 0.98, 0.99, 1.0]
     dts = [2.5e-5, 1e-4, 1e-3]
-    projections = [False] if args.no_projection else [False, True]
+    schemes = args.schemes
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     start = time.perf_counter()
-    for project in projections:
+    for project in schemes:
         for modes in args.modes:
             model = full.truncated(modes)
             for form in args.forms:
                 for dt in dts:
                     for rho in rhos:
                         for rpm in rpms:
-                            r = spectral_radius(model, form, rpm, rho, dt, project)
-                            rows.append(dict(projection=project, modes=modes, form=form, dt=dt, rho_inf=rho, rpm=rpm,
+                            r = spectral_radius(model, form, rpm, rho, dt, scheme=project)
+                            rows.append(dict(scheme=project, modes=modes, form=form, dt=dt, rho_inf=rho, rpm=rpm,
                                              omega_h=rpm * RPM * dt, radius=r))
-                print(f"projection={project} modes={modes} form={form}: max radius "
-                      f"{max(x['radius'] for x in rows if x['projection'] == project and x['modes'] == modes and x['form'] == form):.12f}"
+                print(f"scheme={project} modes={modes} form={form}: max radius "
+                      f"{max(x['radius'] for x in rows if x['scheme'] == project and x['modes'] == modes and x['form'] == form):.12f}"
                       f" ({time.perf_counter() - start:.0f} s)", flush=True)
     with open(out / "stability_map.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    for project in projections:
-        sel = [x for x in rows if x["projection"] == project]
-        print(f"projection={project}: max radius − 1 = {max(x['radius'] for x in sel) - 1:.3e} over "
-              f"{len(sel)} points")
+    for project in schemes:
+        sel = [x for x in rows if x["scheme"] == project]
+        below = [x for x in sel if x["rpm"] * RPM < full.omega[0]]      # above ω_1 the spin is physically unstable
+        print(f"scheme={project}: max radius − 1 = {max(x['radius'] for x in sel) - 1:.3e} over "
+              f"{len(sel)} points; below the first critical speed ({full.omega[0] / RPM:.0f} rpm): "
+              f"{max(x['radius'] for x in below) - 1:.3e} over {len(below)} points")
     paths = [out / "stability_map.png"] + ([ROOT / "benchmarks" / "stability_map.png"] if args.readme else [])
-    plot(rows, rpms, rhos, dts, projections, paths)
+    plot(rows, rpms, rhos, dts, schemes, paths)
     print("wrote", ", ".join(str(x) for x in [out / "stability_map.csv"] + paths))
 
 
-def plot(rows, rpms, rhos, dts, projections, paths):
+def plot(rows, rpms, rhos, dts, schemes, paths):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.colors import TwoSlopeNorm
-    fig, axes = plt.subplots(len(projections), len(dts), figsize=(4.2 * len(dts), 3.6 * len(projections)),
+    fig, axes = plt.subplots(len(schemes), len(dts), figsize=(4.2 * len(dts), 3.6 * len(schemes)),
                              squeeze=False, constrained_layout=True)
-    for i, project in enumerate(projections):
+    for i, project in enumerate(schemes):
         for j, dt in enumerate(dts):
-            Z = np.array([[max(x["radius"] for x in rows if x["projection"] == project and x["dt"] == dt
+            Z = np.array([[max(x["radius"] for x in rows if x["scheme"] == project and x["dt"] == dt
                                and x["rho_inf"] == rho and x["rpm"] == rpm) - 1 for rpm in rpms] for rho in rhos])
             ax = axes[i, j]
             im = ax.pcolormesh(np.arange(len(rpms) + 1), np.arange(len(rhos) + 1), np.sign(Z) * np.log10(1 + np.abs(Z) / 1e-9),
@@ -180,7 +193,7 @@ def plot(rows, rpms, rhos, dts, projections, paths):
             ax.set_yticks(np.arange(len(rhos)) + 0.5, [f"{r:g}" for r in rhos], fontsize=7)
             ax.set_xlabel("spin [rpm]")
             ax.set_ylabel("ρ∞")
-            ax.set_title(f"dt {dt:g} s, {'with projection (SPEC §10)' if project else 'landed index-3'}", fontsize=9)
+            ax.set_title(f"dt {dt:g} s, {project}", fontsize=9)
     cb = fig.colorbar(im, ax=axes, shrink=0.8)
     cb.set_label("sign(r−1)·log10(1 + |r−1|/1e-9);  × : r > 1 + 1e-9")
     fig.suptitle("spectral radius r of the one-step map about steady spin (max over modes 1/10, compact/3d)",

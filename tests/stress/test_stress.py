@@ -359,8 +359,10 @@ def test_1000rpm_vs_exudyn_ffrf_converges_in_dt_over_1s(model50, exudyn):
 
 
 def _spin_settings(dt, t_end, rho, project=True):
+    """project=False: the landed index-3 scheme (no projection, no co-rotational driven frame)."""
     s = settings_for(dt, t_end, rho=rho)
     s.timeIntegration.generalizedAlpha.projectVelocityAcceleration = project
+    s.timeIntegration.generalizedAlpha.corotationalDrive = project
     return s
 
 
