@@ -1,7 +1,8 @@
 """generalizedAlpha.corotationalFrame (SPEC §10 free spin) in the solver: the Newmark/α relations of each step act in
 a frame turning at a free body's own spin. A free FNCF rotor then keeps ω at ρ∞ < 1 where the landed scheme loses
 it, the compiled kernel and the numpy reference step agree, second order is kept, and a driven rotor is bitwise
-unchanged (its frame is not free)."""
+unchanged by this setting (its frame is not free). generalizedAlpha.corotationalDrive (a driven frame, W = θ̇): the
+engines agree, W = 0 at rest is the landed step bit for bit, second order is kept."""
 import runpy
 from pathlib import Path
 
@@ -96,7 +97,8 @@ def test_corotational_kernel_is_second_order(free_spin_tool, rotor10):
 
 
 def test_driven_rotor_is_bitwise_unchanged(rotor10):
-    """rotor-cyclic (PrescribedRotation: the frame is not free) with the setting on is the landed run, bit for bit."""
+    """rotor-cyclic (PrescribedRotation: the frame is not free) with corotationalFrame on is the same run as with it
+    off, bit for bit (the driven frame has its own setting, corotationalDrive)."""
     runs = []
     for cor in (False, True):
         mbs = rotor_cyclic_system(rotor10)
@@ -139,3 +141,58 @@ def test_variable_basis_in_kernel_matches_python_set_changes(free_spin_tool, rot
     print(f"\nin-kernel vs Python set changes {gap:.2e}, vs landed {np.max(np.abs(d_k - d_l)) / scale:.2e}")
     assert gap <= 1e-10
     assert np.max(np.abs(d_k - d_l)) / scale > 1e3 * gap
+
+
+# ---- a driven frame: generalizedAlpha.corotationalDrive (W = the drive's θ̇) ---------------------------------------
+
+def _driven(model, drive, dt, t_end, corot, engine="numba", loads=None):
+    """(sensor values, final [recorded q, δ]) of the pinned rotor under ``drive``."""
+    mbs = rotor_cyclic_system(model, drive=drive, loads=loads)
+    s = fs.time_step_settings(dt, t_end)
+    s.engine = engine
+    s.timeIntegration.generalizedAlpha.corotationalDrive = corot
+    s.timeIntegration.newton.relativeTolerance = 1e-12
+    r = fs.SolveDynamic(mbs, s)
+    return r.arrays()["sensor_values"][:, 0, :], np.concatenate([r.rec_q[-1], r.delta[-1]])
+
+
+def test_driven_kernel_agrees_with_numpy_and_is_landed_at_rest(rotor10):
+    """rotor-cyclic (3 modes) through the drive's ramp start at 0.2 s: the compiled loop and the numpy step agree,
+    the steps before the ramp (θ̇ = 0, so W = 0) are the landed ones bit for bit, and the spinning part differs from
+    the landed scheme by far more than the engines do."""
+    from fncf_exu.rotor.drive import RotorDrive
+    model = rotor10.truncated(3)
+    drive = RotorDrive(t_start=0.2, t_full=0.25)
+    k, _ = _driven(model, drive, 1e-4, 0.26, True)
+    n, _ = _driven(model, drive, 1e-4, 0.26, True, engine="numpy")
+    landed, _ = _driven(model, drive, 1e-4, 0.26, False)
+    rest = 2000                                  # steps ending at t ≤ 0.2
+    scale = np.max(np.abs(k))
+    gap = np.max(np.abs(k - n)) / scale
+    gap_landed = np.max(np.abs(k[rest:] - landed[rest:])) / scale
+    print(f"\ndriven: kernel vs numpy {gap:.2e}, vs landed {gap_landed:.2e}")
+    assert np.array_equal(k[:rest], landed[:rest])
+    assert gap <= 1e-9
+    assert gap_landed > 1e3 * gap
+
+
+def test_driven_corotational_is_second_order(rotor10):
+    """A C² spin-up to 3000 rpm in 10 ms (1 mode, no load: the ramp excites the mode), compiled loop: errors in
+    q(t_end) against the same scheme at h/16 fall at order 2 ± 0.3, and that reference agrees with the landed
+    scheme's own fine run to the latter's error (the same limit)."""
+    from fncf_exu.rotor.drive import SmoothRotorDrive
+    model = rotor10.truncated(1)
+    drive = SmoothRotorDrive(omega_max=3000 * RPM, t_start=0.0, t_full=0.01)
+    hs, h_ref, t_end = (2e-4, 1e-4, 5e-5), 1.25e-5, 0.02
+    out = {}
+    for cor in (False, True):
+        ref = _driven(model, drive, h_ref, t_end, cor, loads=[])[1]
+        errs = np.array([np.max(np.abs(_driven(model, drive, h, t_end, cor, loads=[])[1] - ref)) for h in hs])
+        errs /= np.max(np.abs(ref))
+        orders = np.log2(errs[:-1] / errs[1:])
+        out[cor] = errs, ref
+        print(f"\n{'co-rotational drive' if cor else 'landed'}: errors {errs}, orders {orders}")
+        assert np.all(np.abs(orders - 2) <= 0.3), orders
+    ref_gap = np.max(np.abs(out[True][1] - out[False][1])) / np.max(np.abs(out[False][1]))
+    print(f"fine references differ by {ref_gap:.2e}")
+    assert ref_gap <= 2 * out[False][0][-1] / 16, ref_gap
