@@ -122,6 +122,7 @@ def test_projected_map_3d_stable(smap, rotor10):
         assert tilt <= 1 + 1e-9
 
 
+@pytest.mark.slow
 def test_projected_map_3d_10_modes_large_step(smap, rotor10):
     """3d form, 10 modes, dt 1e-3, 5000 rpm (Ωh 0.52), ρ∞ 0.9: the whole map (in-plane and tilt) is stable."""
     r = smap["spectral_radius"](rotor10, "3d", 5000, 0.9, 1e-3)
