@@ -435,6 +435,9 @@ def test_10000rpm_steady_deflection_matches_closed_form_and_exudyn(model50, exud
           f"(Exudyn vs closed form {np.linalg.norm(exu - pred) / np.linalg.norm(pred):.2e})")
     assert vs_closed <= 2e-3
     assert vs_exudyn <= 2e-3
+    # the co-rotational driven frame (default) makes the steady spin a fixed point of the step: 7e-11 measured,
+    # where the landed frame's Newmark error on the rotation left 9.7e-4
+    assert vs_closed <= 1e-8
 
 
 # ---- 5. impulsive loads -----------------------------------------------------------------------
