@@ -317,6 +317,7 @@ class GeneralizedAlpha:
         nq = problem.nq
         px, py = self._q_pairs(problem)
         I = np.eye(nq)
+        W = float(np.real(W))           # a Newton matrix: under complex steps the real part serves
         R = np.column_stack([self._rotate_pairs(problem, e, W * h) for e in I])
         Jm = np.zeros((nq, nq))
         Jm[py, px], Jm[px, py] = 1.0, -1.0
