@@ -4,7 +4,8 @@ step (the W = 0 iteration matrix serves as a modified-Newton matrix of the turni
 
 ``--driven``: generalizedAlpha.corotationalDrive instead, on rotor-cyclic (50 modes, dt 1e-4, 1 s, the case of
 tools/bench_projection.py, 100 rpm after its ramp) and on the driven rotor spun up to each --rpm (smooth ramp over
-0.1 s, no load, --modes); per-pair ratios on/off, their median, and the probe's relative RMS change.
+0.1 s, no load, --modes); per-pair ratios on/off of wall and CPU time, their medians, and the probe's relative RMS
+change. On a loaded machine run it with OPENBLAS_NUM_THREADS=1 (threaded inverses then wait for cores).
 
     python tools/corotational_cost.py [--modes 10] [--rpm 1000 3000] [--rho 0.9] [--dt 1e-4] [--t-end 0.5]
                                       [--driven] [--repeats 5]
@@ -57,10 +58,12 @@ def run_driven(model, corot, rpm=None, rho=0.9, dt=1e-4, t_end=1.0):
     s = fs.time_step_settings(dt, t_end)
     s.timeIntegration.generalizedAlpha.spectralRadius = rho
     s.timeIntegration.generalizedAlpha.corotationalDrive = corot
+    cpu = time.process_time()
     result = fs.SolveDynamic(mbs, s)
+    cpu = time.process_time() - cpu            # the run's CPU time (set-up included): steadier on a shared machine
     n = s.timeIntegration.numberOfSteps
-    return dict(wall_per_step=result.info["wall_time_s"] / n, iterations_per_step=result.info["newton_iterations"] / n,
-                probe=result.arrays()["sensor_values"][:, 0, :])
+    return dict(wall_per_step=result.info["wall_time_s"] / n, cpu_per_step=cpu / n,
+                iterations_per_step=result.info["newton_iterations"] / n, probe=result.arrays()["sensor_values"][:, 0, :])
 
 
 def main_driven(args):
@@ -77,10 +80,12 @@ def main_driven(args):
             for corot in ((True, False) if rep % 2 else (False, True)):
                 samples[corot].append(run_driven(model, corot, rpm, rho, args.dt, t_end))
         ratios = [a["wall_per_step"] / b["wall_per_step"] for a, b in zip(samples[True], samples[False])]
+        cpu_ratios = [a["cpu_per_step"] / b["cpu_per_step"] for a, b in zip(samples[True], samples[False])]
         row = dict(case=name, rho_inf=rho, dt=args.dt, t_end=t_end,
                    us_per_step_landed=1e6 * float(np.median([x["wall_per_step"] for x in samples[False]])),
                    us_per_step_corotational=1e6 * float(np.median([x["wall_per_step"] for x in samples[True]])),
                    median_ratio=float(np.median(ratios)), ratios=[round(x, 4) for x in ratios],
+                   median_cpu_ratio=float(np.median(cpu_ratios)), cpu_ratios=[round(x, 4) for x in cpu_ratios],
                    iterations_landed=samples[False][0]["iterations_per_step"],
                    iterations_corotational=samples[True][0]["iterations_per_step"],
                    probe_relative_rms_change=float(relative_rms(samples[True][0]["probe"], samples[False][0]["probe"])))

@@ -405,11 +405,17 @@ class GeneralizedAlpha:
     def beta_prime(self, h):
         return (1 - self.alpha_m) / (self.beta * h * h * (1 - self.alpha_f))
 
-    def compiled_matrix(self, problem, h, t1, q, lam, exact=False):
+    def compiled_matrix(self, problem, h, t1, q, lam, exact=False, W=0.0):
         """(J⁻¹, frame angle, fresh) for the compiled loop: cached per active set; a new set starts
-        from the full-set template, ``exact`` rebuilds it at (q, λ)."""
+        from the full-set template, ``exact`` rebuilds it at (q, λ). ``W``: the co-rotational rate of the coming
+        steps; the matrix then carries the turning frame's terms (:meth:`rate_block`) and is rebuilt once the rate
+        has moved so far that they would slow Newton (contraction ≈ 2|ΔW|hγc > RATE_TOLERANCE)."""
         key = (problem.key, h, "inverse")
         cached = None if exact else self.cache.get(key)
+        if cached is not None:
+            W_m = cached[2] if len(cached) > 2 else 0.0
+            if 2 * abs(W - W_m) * h * self.gamma * (1 - self.alpha_f) / (1 - self.alpha_m) > self.RATE_TOLERANCE:
+                cached = None
         if cached is not None:
             self.stats.cache_hits += 1
             return cached[0], cached[1], False
@@ -418,20 +424,42 @@ class GeneralizedAlpha:
         if template is not None:
             J_full, frame = template
             S = problem.unknown_index
-            cached = (np.ascontiguousarray(la.inv(J_full[np.ix_(S, S)], check_finite=False)), frame)
+            J = J_full[np.ix_(S, S)]
         else:
             J = self._iteration_matrix(problem, t1, q, lam, beta_p)
-            cached = (np.ascontiguousarray(la.inv(J, check_finite=False)), problem.frame_angle(q))
+            frame = problem.frame_angle(q)
+        if W != 0.0:
+            J = J.copy()
+            J[:problem.nq, :problem.nq] += self.rate_block(problem, h, W)
         # C order: the compiled kernels are specialised (and warmed up) for C-contiguous arrays
+        cached = (np.ascontiguousarray(la.inv(J, check_finite=False)), frame)
         self.stats.factorizations += 1
-        self.put_inverse(problem, h, cached[0], cached[1], template is not None)
+        self.put_inverse(problem, h, cached[0], cached[1], template is not None and W == 0.0, W)
         return cached[0], cached[1], template is None
 
-    def put_inverse(self, problem, h, Jinv, frame, from_template):
+    RATE_TOLERANCE = 1e-6       # Newton contraction tolerated from a stale co-rotational rate in the matrix
+
+    def rate_block(self, problem, h, W):
+        """ΔM = M(2WhγcJ − W²P/β') + (W/β') D J: with it the Newton matrix (J₀ + ΔM) diag(R(Wh), 1), which the kernel
+        applies by turning the increment's q part back by −Wh, is exact in ÿ of the frame turning at W
+        (:meth:`_corotational_matrix`); ΔM commutes with the frame rotation, so the frame reuse holds."""
+        nq = problem.nq
+        px, py = self._q_pairs(problem)
+        Jm = np.zeros((nq, nq))
+        Jm[py, px], Jm[px, py] = 1.0, -1.0
+        P = np.zeros(nq)
+        P[px] = P[py] = 1.0
+        beta_p = self.beta_prime(h)
+        hgc = h * self.gamma * (1 - self.alpha_f) / (1 - self.alpha_m)
+        M, D = problem.mass, problem.damping
+        return M @ (2 * W * hgc * Jm - (W * W / beta_p) * np.diag(P)) + (W / beta_p) * (D @ Jm)
+
+    def put_inverse(self, problem, h, Jinv, frame, from_template, W=0.0):
         """Cache an active set's J⁻¹; ``from_template``: it is the inverse of the template's principal submatrix
-        (the compiled variable basis updates such inverses from set to set, others it replaces)."""
+        (the compiled variable basis updates such inverses from set to set, others it replaces); ``W``: the
+        co-rotational rate it was built for."""
         key = (problem.key, h, "inverse")
-        self.cache.put(key, (Jinv, frame))
+        self.cache.put(key, (Jinv, frame, W))
         exact = self.__dict__.setdefault("_exact_inverses", set())
         if from_template:
             exact.discard(key)
@@ -516,7 +544,8 @@ class GeneralizedAlpha:
         exact = False
         for _ in range(3):
             q = q_base + h * h * bt * (acc_base + c_acc * a)
-            Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact)
+            Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact,
+                                                       W if getattr(problem, "driven_frame", False) else 0.0)
             ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
             floats = np.array([h, c_acc, bt, beta_p, gm, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                                nt.modifiedNewtonContractivity, gm / (bt * h), 0.1 * nt.constraintTolerance, W])

@@ -1047,6 +1047,12 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         mbs._load_values_t = None
 
 
+def _matrix_rate(solver, problem, t1):
+    """The co-rotational rate the Newton matrix carries: a driven frame's θ̇(t1) (kernels.integrate forms the same),
+    else 0 (a free frame's W follows its state: the W = 0 matrix serves as a modified-Newton matrix)."""
+    return float(problem.drive_rate(t1)) if problem.corotational_ints(solver.alpha_settings)[0] == 2 else 0.0
+
+
 def _modal_load_table(basis, problem, tables, rule, m):
     """Puts the predictive rule's per-step modal loads into ``tables``; True where the variable basis changes
     its set inside the compiled loop (frame reuse)."""
@@ -1078,7 +1084,8 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     from fncf_exu.solvers import kernels
     fresh_needed = False
     while i < n_run:
-        Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
+        Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed,
+                                                     _matrix_rate(solver, problem, times[i]))
         P = problem.kernel_data()
         nt = solver.newton
         ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh,
@@ -1169,7 +1176,8 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     project = bool(ga.projectVelocityAcceleration) and problem.nc > 0
     fresh_needed = False
     while i < n_run:
-        Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
+        Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed,
+                                                     _matrix_rate(solver, problem, times[i]))
         templated = solver.is_template_inverse(problem, h)
         J_T = solver._template(problem, h, times[i], q, lam, solver.beta_prime(h))[0]
         G_full = solver.full_template_inverse(problem, h) if selection[0] == 2 else np.zeros((0, 0))
