@@ -443,9 +443,9 @@ class Problem:
 
     def drive_rate(self, t):
         """θ̇(t) of the driven frame as the compiled loop forms it: cos θ (sin θ)' − sin θ (cos θ)'."""
-        fc, fs = self.drive_functions
-        F, F1 = self.F(t), self.mbs.function_rates(t)
-        return F[fc] * F1[fs] - F[fs] * F1[fc]
+        functions = self.mbs.full.functions
+        c, s = functions[self.drive_functions[0]], functions[self.drive_functions[1]]
+        return c.value(t) * s.d1(t) - s.value(t) * c.d1(t)
 
     # ---- the protocol of fncf_exu.solvers.generalized_alpha ---------------------------------------
     def F(self, t):
