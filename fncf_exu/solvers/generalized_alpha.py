@@ -408,14 +408,15 @@ class GeneralizedAlpha:
     def compiled_matrix(self, problem, h, t1, q, lam, exact=False, W=0.0):
         """(J⁻¹, frame angle, fresh) for the compiled loop: cached per active set; a new set starts
         from the full-set template, ``exact`` rebuilds it at (q, λ). ``W``: the co-rotational rate of the coming
-        steps; the matrix then carries the turning frame's terms (:meth:`rate_block`) and is rebuilt once the rate
-        has moved so far that they would slow Newton (contraction ≈ 2|ΔW|hγc > RATE_TOLERANCE)."""
+        steps; the matrix then carries the turning frame's terms (:meth:`rate_block`) at W rounded to a grid of
+        RATE_TOLERANCE/(hγc) (Newton contraction ≈ 2|ΔW|hγc ≤ RATE_TOLERANCE), rebuilt when that value changes: a
+        pure function of W, so a resumed run rebuilds the matrix the uninterrupted one has."""
         key = (problem.key, h, "inverse")
+        spacing = self.RATE_TOLERANCE / (h * self.gamma * (1 - self.alpha_f) / (1 - self.alpha_m))
+        W = float(np.round(W / spacing) * spacing)
         cached = None if exact else self.cache.get(key)
-        if cached is not None:
-            W_m = cached[2] if len(cached) > 2 else 0.0
-            if 2 * abs(W - W_m) * h * self.gamma * (1 - self.alpha_f) / (1 - self.alpha_m) > self.RATE_TOLERANCE:
-                cached = None
+        if cached is not None and (cached[2] if len(cached) > 2 else 0.0) != W:
+            cached = None
         if cached is not None:
             self.stats.cache_hits += 1
             return cached[0], cached[1], False
@@ -437,7 +438,7 @@ class GeneralizedAlpha:
         self.put_inverse(problem, h, cached[0], cached[1], template is not None and W == 0.0, W)
         return cached[0], cached[1], template is None
 
-    RATE_TOLERANCE = 1e-6       # Newton contraction tolerated from a stale co-rotational rate in the matrix
+    RATE_TOLERANCE = 1e-10      # Newton contraction tolerated from the rounded co-rotational rate in the matrix
 
     def rate_block(self, problem, h, W):
         """ΔM = M(2WhγcJ − W²P/β') + (W/β') D J: with it the Newton matrix (J₀ + ΔM) diag(R(Wh), 1), which the kernel

@@ -1176,8 +1176,7 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     project = bool(ga.projectVelocityAcceleration) and problem.nc > 0
     fresh_needed = False
     while i < n_run:
-        Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed,
-                                                     _matrix_rate(solver, problem, times[i]))
+        Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
         templated = solver.is_template_inverse(problem, h)
         J_T = solver._template(problem, h, times[i], q, lam, solver.beta_prime(h))[0]
         G_full = solver.full_template_inverse(problem, h) if selection[0] == 2 else np.zeros((0, 0))
