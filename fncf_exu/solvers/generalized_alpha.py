@@ -412,8 +412,7 @@ class GeneralizedAlpha:
         RATE_TOLERANCE/(hγc) (Newton contraction ≈ 2|ΔW|hγc ≤ RATE_TOLERANCE), rebuilt when that value changes: a
         pure function of W, so a resumed run rebuilds the matrix the uninterrupted one has."""
         key = (problem.key, h, "inverse")
-        spacing = self.RATE_TOLERANCE / (h * self.gamma * (1 - self.alpha_f) / (1 - self.alpha_m))
-        W = float(np.round(W / spacing) * spacing)
+        W = self.matrix_rate(h, W)
         cached = None if exact else self.cache.get(key)
         if cached is not None and (cached[2] if len(cached) > 2 else 0.0) != W:
             cached = None
@@ -438,6 +437,11 @@ class GeneralizedAlpha:
         self.put_inverse(problem, h, cached[0], cached[1], template is not None and W == 0.0, W)
         return cached[0], cached[1], template is None
 
+    def matrix_rate(self, h, W):
+        """W on the grid of RATE_TOLERANCE/(hγc): the rate the Newton matrix carries."""
+        spacing = self.RATE_TOLERANCE / (h * self.gamma * (1 - self.alpha_f) / (1 - self.alpha_m))
+        return float(np.round(W / spacing) * spacing)
+
     RATE_TOLERANCE = 1e-10      # Newton contraction tolerated from the rounded co-rotational rate in the matrix
 
     def rate_block(self, problem, h, W):
@@ -458,7 +462,7 @@ class GeneralizedAlpha:
     def put_inverse(self, problem, h, Jinv, frame, from_template, W=0.0):
         """Cache an active set's J⁻¹; ``from_template``: it is the inverse of the template's principal submatrix
         (the compiled variable basis updates such inverses from set to set, others it replaces); ``W``: the
-        co-rotational rate it was built for."""
+        co-rotational rate it was built for (:meth:`rate_block`; then not a template inverse)."""
         key = (problem.key, h, "inverse")
         self.cache.put(key, (Jinv, frame, W))
         exact = self.__dict__.setdefault("_exact_inverses", set())

@@ -1049,7 +1049,9 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
 
 def _matrix_rate(solver, problem, t1):
     """The co-rotational rate the Newton matrix carries: a driven frame's θ̇(t1) (kernels.integrate forms the same),
-    else 0 (a free frame's W follows its state: the W = 0 matrix serves as a modified-Newton matrix)."""
+    else 0 (a free frame's W follows its state: the W = 0 matrix serves as a modified-Newton matrix). Set per
+    compiled stretch of :func:`_compiled_loop`; the in-kernel variable loop keeps W = 0 (its set changes update
+    template inverses, and it runs the whole ramp in one stretch)."""
     return float(problem.drive_rate(t1)) if problem.corotational_ints(solver.alpha_settings)[0] == 2 else 0.0
 
 
