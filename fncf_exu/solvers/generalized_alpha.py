@@ -67,6 +67,11 @@ class GeneralizedAlphaSettings:
     # a fixed point (no numerical loss of ω at ρ∞ < 1). Only where the frame rotation is free (no
     # PrescribedRotation): driven systems take the landed path (W = 0) bitwise unchanged. False: the landed scheme.
     corotationalFrame: bool = True
+    # The same for a driven frame (one PrescribedRotation), W = the drive's θ̇ at the step's end: the Newmark/α
+    # relations are then exact for the prescribed rigid rotation and the constraint directions do not turn in that
+    # frame (SPEC §10: no coupling of the spurious mode), so the map is stable without the projection's extra damping.
+    # False: the landed driven step (W = 0).
+    corotationalDrive: bool = True
 
     def validate(self):
         self.coefficients()
@@ -162,7 +167,7 @@ class GeneralizedAlpha:
         beta_p = (1 - am) / (bt * h * h * (1 - af))        # ∂a/∂q along the step
         gamma_p = gm / (bt * h)                             # ∂v/∂q
         c_acc = (1 - af) / (1 - am)
-        W = self.corotational_rate(problem, state)
+        W = self.corotational_rate(problem, state, t1)
         if W != 0.0:
             q_base, v_base, acc_base, a = self._corotational_bases(problem, state, h, W)
         else:
@@ -200,8 +205,11 @@ class GeneralizedAlpha:
             rhs = -np.concatenate([r, beta_p * g])
             if not np.all(np.isfinite(rhs)):
                 raise self._diverged("residual is not finite", step_index, t1, norms, problem)
+            exact_corot = W != 0.0 and not self.newton.useModifiedNewton
             if lu is None:
                 J = self._iteration_matrix(problem, t1, q, lam, beta_p)
+                if exact_corot:         # ∂(x, ẋ, ẍ)/∂ÿ of the turning frame: exact Newton (complex-step maps)
+                    J = self._corotational_matrix(problem, J, h, W, beta_p, c_acc)
                 lu = la.lu_factor(J, check_finite=False)
                 frame_angle = problem.frame_angle(q)
                 self.stats.factorizations += 1
@@ -209,10 +217,10 @@ class GeneralizedAlpha:
                     self.cache.put(key, (lu, frame_angle))
                 fresh = True
             # the equations are equivariant under a rotation of the frame: J(θ) = T J(θ₀) Tᵀ
-            phi = problem.frame_angle(q) - frame_angle
+            phi = 0.0 if exact_corot else problem.frame_angle(q) - frame_angle
             dx = problem.rotate(la.lu_solve(lu, problem.rotate(rhs, -phi), check_finite=False), phi)
             da, dlam = dx[:nq], dx[nq:]
-            if W != 0.0:               # ∂q/∂ÿ ≈ h²βc R(Wh): the W = 0 matrix as a modified-Newton matrix
+            if W != 0.0 and not exact_corot:   # ∂q/∂ÿ ≈ h²βc R(Wh): the W = 0 matrix as a modified-Newton matrix
                 da = self._rotate_pairs(problem, da, -W * h)
             a = a + da
             lam = lam + dlam
@@ -249,8 +257,10 @@ class GeneralizedAlpha:
         return State(t1, q, v, a, acc, lam, residual)
 
     # ---- the co-rotational step (SPEC §10 free spin) ------------------------------------------------------
-    def corotational_rate(self, problem, state):
-        """W: the free frame's spin at the step start (0: the landed scheme, also for a driven frame)."""
+    def corotational_rate(self, problem, state, t1=None):
+        """W: the free frame's spin at the step start, a driven frame's θ̇(t1) (0: the landed scheme)."""
+        if self.alpha_settings.corotationalDrive and getattr(problem, "driven_frame", False) and t1 is not None:
+            return problem.drive_rate(t1)
         if not (self.alpha_settings.corotationalFrame and getattr(problem, "free_frame", False)):
             return 0.0
         c, s = problem._rot
@@ -300,6 +310,27 @@ class GeneralizedAlpha:
         jyd = self._jw(problem, yd1, W)[0]
         R = lambda x: self._rotate_pairs(problem, x, W * h)     # noqa: E731
         return R(y1), R(yd1 + jy), R(acc1 + 2 * jyd - py_), R(u + 2 * jyd - py_)
+
+    def _corotational_matrix(self, problem, J, h, W, beta_p, c_acc):
+        """The exact Newton matrix in ÿ of the turning frame from the W = 0 one, J = [[M + (K_t + γ'D)/β', C_qᵀ],
+        [C_q, 0]] at x: ∂x/∂ÿ = R/β', ∂ẋ/∂ÿ = R(hγc + WJ/β'), ∂ẍ/∂ÿ = R(1 + 2WJhγc − W²P/β') on the pairs."""
+        nq = problem.nq
+        px, py = self._q_pairs(problem)
+        I = np.eye(nq)
+        W = float(np.real(W))           # a Newton matrix: under complex steps the real part serves
+        R = np.column_stack([self._rotate_pairs(problem, e, W * h) for e in I])
+        Jm = np.zeros((nq, nq))
+        Jm[py, px], Jm[px, py] = 1.0, -1.0
+        P = np.zeros((nq, nq))
+        P[px, px] = P[py, py] = 1.0
+        hgc = h * self.gamma * c_acc
+        M, D = problem.mass, problem.damping
+        Kt = (J[:nq, :nq] - M) * beta_p - hgc * beta_p * D        # K_t (γ' D / β' = hγc D)
+        out = J.astype(np.result_type(J, R), copy=True)
+        out[:nq, :nq] = (M @ R @ (I + 2 * W * hgc * Jm - W * W / beta_p * P) + D @ R @ (hgc * I + W / beta_p * Jm)
+                         + Kt @ R / beta_p)
+        out[nq:, :nq] = J[nq:, :nq] @ R
+        return out
 
     def h_of(self, beta_p):
         """The step size of a β'."""
@@ -374,11 +405,17 @@ class GeneralizedAlpha:
     def beta_prime(self, h):
         return (1 - self.alpha_m) / (self.beta * h * h * (1 - self.alpha_f))
 
-    def compiled_matrix(self, problem, h, t1, q, lam, exact=False):
+    def compiled_matrix(self, problem, h, t1, q, lam, exact=False, W=0.0):
         """(J⁻¹, frame angle, fresh) for the compiled loop: cached per active set; a new set starts
-        from the full-set template, ``exact`` rebuilds it at (q, λ)."""
+        from the full-set template, ``exact`` rebuilds it at (q, λ). ``W``: the co-rotational rate of the coming
+        steps; the matrix then carries the turning frame's terms (:meth:`rate_block`) at W rounded to a grid of
+        RATE_TOLERANCE/(hγc) (Newton contraction ≈ 2|ΔW|hγc ≤ RATE_TOLERANCE), rebuilt when that value changes: a
+        pure function of W, so a resumed run rebuilds the matrix the uninterrupted one has."""
         key = (problem.key, h, "inverse")
+        W = self.matrix_rate(h, W)
         cached = None if exact else self.cache.get(key)
+        if cached is not None and (cached[2] if len(cached) > 2 else 0.0) != W:
+            cached = None
         if cached is not None:
             self.stats.cache_hits += 1
             return cached[0], cached[1], False
@@ -387,20 +424,47 @@ class GeneralizedAlpha:
         if template is not None:
             J_full, frame = template
             S = problem.unknown_index
-            cached = (np.ascontiguousarray(la.inv(J_full[np.ix_(S, S)], check_finite=False)), frame)
+            J = J_full[np.ix_(S, S)]
         else:
             J = self._iteration_matrix(problem, t1, q, lam, beta_p)
-            cached = (np.ascontiguousarray(la.inv(J, check_finite=False)), problem.frame_angle(q))
+            frame = problem.frame_angle(q)
+        if W != 0.0:
+            J = J.copy()
+            J[:problem.nq, :problem.nq] += self.rate_block(problem, h, W)
         # C order: the compiled kernels are specialised (and warmed up) for C-contiguous arrays
+        cached = (np.ascontiguousarray(la.inv(J, check_finite=False)), frame)
         self.stats.factorizations += 1
-        self.put_inverse(problem, h, cached[0], cached[1], template is not None)
+        self.put_inverse(problem, h, cached[0], cached[1], template is not None and W == 0.0, W)
         return cached[0], cached[1], template is None
 
-    def put_inverse(self, problem, h, Jinv, frame, from_template):
+    def matrix_rate(self, h, W):
+        """W on the grid of RATE_TOLERANCE/(hγc): the rate the Newton matrix carries."""
+        spacing = self.RATE_TOLERANCE / (h * self.gamma * (1 - self.alpha_f) / (1 - self.alpha_m))
+        return float(np.round(W / spacing) * spacing)
+
+    RATE_TOLERANCE = 1e-10      # Newton contraction tolerated from the rounded co-rotational rate in the matrix
+
+    def rate_block(self, problem, h, W):
+        """ΔM = M(2WhγcJ − W²P/β') + (W/β') D J: with it the Newton matrix (J₀ + ΔM) diag(R(Wh), 1), which the kernel
+        applies by turning the increment's q part back by −Wh, is exact in ÿ of the frame turning at W
+        (:meth:`_corotational_matrix`); ΔM commutes with the frame rotation, so the frame reuse holds."""
+        nq = problem.nq
+        px, py = self._q_pairs(problem)
+        Jm = np.zeros((nq, nq))
+        Jm[py, px], Jm[px, py] = 1.0, -1.0
+        P = np.zeros(nq)
+        P[px] = P[py] = 1.0
+        beta_p = self.beta_prime(h)
+        hgc = h * self.gamma * (1 - self.alpha_f) / (1 - self.alpha_m)
+        M, D = problem.mass, problem.damping
+        return M @ (2 * W * hgc * Jm - (W * W / beta_p) * np.diag(P)) + (W / beta_p) * (D @ Jm)
+
+    def put_inverse(self, problem, h, Jinv, frame, from_template, W=0.0):
         """Cache an active set's J⁻¹; ``from_template``: it is the inverse of the template's principal submatrix
-        (the compiled variable basis updates such inverses from set to set, others it replaces)."""
+        (the compiled variable basis updates such inverses from set to set, others it replaces); ``W``: the
+        co-rotational rate it was built for (:meth:`rate_block`; then not a template inverse)."""
         key = (problem.key, h, "inverse")
-        self.cache.put(key, (Jinv, frame))
+        self.cache.put(key, (Jinv, frame, W))
         exact = self.__dict__.setdefault("_exact_inverses", set())
         if from_template:
             exact.discard(key)
@@ -485,7 +549,8 @@ class GeneralizedAlpha:
         exact = False
         for _ in range(3):
             q = q_base + h * h * bt * (acc_base + c_acc * a)
-            Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact)
+            Jinv, frame0, fresh = self.compiled_matrix(problem, h, t1, q, lam, exact,
+                                                       W if getattr(problem, "driven_frame", False) else 0.0)
             ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh], dtype=np.int64)
             floats = np.array([h, c_acc, bt, beta_p, gm, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                                nt.modifiedNewtonContractivity, gm / (bt * h), 0.1 * nt.constraintTolerance, W])
