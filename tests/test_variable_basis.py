@@ -108,6 +108,23 @@ def test_a_load_brings_a_dropped_mode_back(rotor50):
     assert relative_rms(variable.arrays()["sensor_values"][after, 0], fixed.arrays()["sensor_values"][after, 0]) < 0.02
 
 
+def test_the_seed_rule_waits_for_the_first_load(rotor50):
+    """The seed rule does not see loads: while nothing moves it keeps every mode (an empty set's energy would never
+    rise again: the one-way drum before its first contact kept 0.02 modes on average and missed every blow), and
+    once the load acts it drops to the modes that carry the response."""
+    t_on, ramp = 0.02, 0.01
+    load = NodalLoad([PROBE_NODE], [1.0], np.array([-1.0, 1.0]) / np.sqrt(2),
+                     lambda t: 0.0 if t < t_on else 5.0 * (0.5 - 0.5 * np.cos(np.pi * min((t - t_on) / ramp, 1.0))))
+    make = lambda: rotor_cyclic_system(rotor50, "compact", drive=AT_REST, loads=[load])
+    fixed = run(make(), 1e-4, 0.06)
+    variable = run(make(), 1e-4, 0.06, VariableBasis(50, threshold_rel=1e-3, reactivation="seed"))
+    n_active = variable.arrays()["n_active"]
+    assert np.all(n_active[:int(t_on / 1e-4)] == 50)
+    assert n_active[-100:].mean() < 25
+    after = slice(int(t_on / 1e-4), None)
+    assert relative_rms(variable.arrays()["sensor_values"][after, 0], fixed.arrays()["sensor_values"][after, 0]) < 0.02
+
+
 def test_discarded_energy_is_recorded_and_bounded(rotor50):
     eps = 1e-9
     basis = VariableBasis(50, threshold_abs=eps)

@@ -135,7 +135,9 @@ class VariableBasis:
                     self.reactivations += 1
                     return np.arange(self.n_modes)
                 return active
-            keep = (energy >= threshold) & (energy > 0)     # no energy keeps no mode, also at threshold 0
+            # blind to loads: a mode without energy stays while nothing moves (dropping it there would leave an
+            # empty set whose total energy never rises again: the one-way drum before its first contact)
+            keep = energy >= threshold
             self._drop(t, active[~keep], modal[~keep], energy[~keep], threshold)
             return active if keep.all() else active[keep]
 
@@ -177,7 +179,7 @@ class VariableBasis:
         energy = modal if self.measure == "modal" else problem.coordinate_energy(state.q, state.v)
         threshold = max(self.threshold_abs, self.threshold_rel * total)
         if self.reactivation == "seed":
-            keep = (energy >= threshold) & (energy > 0)
+            keep = energy >= threshold
         else:
             f = problem.modal_load(state.t, state)
             f_next = problem.modal_load(state.t + self.step_size, state)

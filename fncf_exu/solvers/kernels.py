@@ -1235,7 +1235,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
             if not rising:
                 for k in range(ma):
                     e = rec_energy[i, active[k]]
-                    if e < thr or e <= 0.0:          # no energy keeps no mode (also when the threshold is 0)
+                    if e < thr:                      # the seed rule is blind to loads: see VariableBasis.select
                         return SELECT, i, iterations, norms, previous_total
             continue
         # predictive: quasi-static modal load energy of every mode (:func:`predicted_energy`)
@@ -1748,7 +1748,7 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
             else:
                 for k in range(ma):
                     e = rec_energy[s_i, active[k]]
-                    if not (e >= thr and e > 0.0):
+                    if not e >= thr:
                         new_mask[active[k]] = False
                         ev = events[counters[0]]
                         ev[0], ev[1], ev[2], ev[3], ev[4] = t, active[k], e, e, thr
