@@ -20,9 +20,8 @@ import scipy.linalg as la
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 from fncf_exu.solvers.generalized_alpha import State
 from fncf_exu.system import main_system as ms
-
-REFINEMENT_SWEEPS = 12          # sweeps of the cached (stale, rotated) KKT factor before refactoring
-REFINEMENT_TOLERANCE = 1e-13
+from fncf_exu.system import step_kernels as SK
+from fncf_exu.system.step_kernels import REFINEMENT_SWEEPS, REFINEMENT_TOLERANCE  # noqa: F401
 
 
 class DynamicSolver:
@@ -53,6 +52,8 @@ class DynamicSolver:
         self._problem = run.problem
         self.i = 0                         # steps completed
         self._kkt = {}
+        self._kkt_matrix = None
+        self._jump_cache = {}
         self._jacobian_index = {}
         self._wall = 0.0
         return self
@@ -175,7 +176,8 @@ class DynamicSolver:
         positions are linear in q) at the current time: Δq̇ = Π M⁻¹ impulse with Π the mass-orthogonal projection
         onto the velocity constraints, i.e. [[M, C_qᵀ], [C_q, 0]] [Δq̇; μ] = [impulse; 0]; μ are the constraint
         impulses. Then (q̈, λ) are made consistent again (M Δq̈ + C_qᵀ Δλ = −D Δq̇, C_q Δq̈ = −Δ(q̇ᵀHq̇ + 2 Ċ_q q̇))
-        and the auxiliary acceleration follows Δq̈ as after a step's projection.
+        and the auxiliary acceleration follows Δq̈ as after a step's projection (:func:`~fncf_exu.system.
+        step_kernels.kkt_jump`).
 
         With a variable basis and ``activate``, inactive modes the impulse would give more than the basis'
         threshold of energy are activated first (a velocity jump is no load: the predictive rule cannot see it).
@@ -187,73 +189,74 @@ class DynamicSolver:
             raise LoadError(f"impulse must be {full.nq} finite values (full numbering), got shape {impulse.shape}")
         if activate:
             self._activate_for(impulse)
-        problem = self._problem
-        A = problem.arrays
-        g = impulse[A.keep_q]
-        nq = problem.nq
-        F = self.function_values()
-        C = self._constraint_jacobian(problem, F)
-        solve = self._kkt_solver(problem, C)
-        x = solve(np.concatenate([g, np.zeros(problem.nc)]))
-        dv, mu = x[:nq], x[nq:]
-        v_old = self._v.copy()
-        v_new = v_old + dv
-        d_term = _acceleration_term_change(A, self.function_rates(), v_old, v_new)
-        rhs = np.concatenate([-(problem.damping @ dv), -d_term])
-        y = solve(rhs)
-        da, dlam = y[:nq], y[nq:]
-        c_acc = (1 - self.solver.alpha_f) / (1 - self.solver.alpha_m)
-        self._v[:] = v_new
-        self._a += da
-        self._acc += c_acc * da
-        self._lam += dlam
+        A = self._problem.arrays
+        g = np.ascontiguousarray(impulse[A.keep_q])
+        mu = np.empty(self._problem.nc)
+        F, F1 = self.jump_functions()
+        arrays, c_acc = self.jump_arrays(), self.jump_c_acc
+        work = [0.0]
+
+        def run(*spec):
+            code, work[0] = SK.kkt_jump(self._q, self._v, self._a, self._acc, self._lam, g, F, F1, *arrays, *spec[:-1],
+                                        c_acc, spec[-1], mu)
+            return code
+
+        self.Jump(run)
         mu_full = np.zeros(full.nc)
         mu_full[A.keep_c] = mu
-        return mu_full, float(g @ (0.5 * (v_old + v_new)))
+        return mu_full, float(work[0])
 
-    def _constraint_jacobian(self, problem, F):
-        """``problem.arrays.constraint_jacobian(F, q)`` (same sums in the same order) in one bincount over flat
-        indices cached per active set (problem.key holds mbs.version)."""
-        A, q = problem.arrays, self._q
-        cq, cl = A.c_quad, A.c_lin
-        flat = self._jacobian_index.get(problem.key)
-        if flat is None:
-            flat = self._jacobian_index[problem.key] = np.concatenate(
-                [cq["row"] * A.nq + cq["j"], cq["row"] * A.nq + cq["k"], cl["row"] * A.nq + cl["j"]])
-        w = np.concatenate([cq["coef"] * q[cq["k"]], cq["coef"] * q[cq["j"]], cl["coef"] * F[cl["fn"]]])
-        return np.bincount(flat, w, minlength=A.nc * A.nq).reshape(A.nc, A.nq)
+    def jump_functions(self):
+        """(F, F') now as contiguous arrays: the time functions a jump kernel reads."""
+        c = np.ascontiguousarray
+        return c(self.function_values(), dtype=float), c(self.function_rates(), dtype=float)
 
-    def _kkt_solver(self, problem, C):
-        """rhs ↦ [[M, Cᵀ], [C, 0]]⁻¹ rhs with an inverse cached per active set (small dense systems: matrix products,
-        no LAPACK call overhead), rotated into the current frame where the equations are equivariant and refined
-        against the exact matrix; re-inverted when refinement stalls."""
-        nq, nc = problem.nq, problem.nc
-        K = np.zeros((nq + nc, nq + nc))
-        K[:nq, :nq], K[:nq, nq:], K[nq:, :nq] = problem.mass, C.T, C
+    def jump_arrays(self):
+        """The current active set's arrays of :func:`~fncf_exu.system.step_kernels.kkt_jump` (M, D, the constraint
+        rows, the frame's coordinate pairs), cached per set."""
+        problem = self._problem
+        hit = self._jump_cache.get(problem.key)
+        if hit is None:
+            A, c = problem.arrays, np.ascontiguousarray
+            cq, cl = A.c_quad, A.c_lin
+            i64 = np.int64
+            hit = self._jump_cache[problem.key] = (
+                c(problem.mass, dtype=float), c(problem.damping, dtype=float), c(cq["row"], dtype=i64),
+                c(cq["j"], dtype=i64), c(cq["k"], dtype=i64), c(cq["coef"], dtype=float), c(cl["row"], dtype=i64),
+                c(cl["j"], dtype=i64), c(cl["coef"], dtype=float), c(cl["fn"], dtype=i64),
+                c(problem._px, dtype=i64), c(problem._py, dtype=i64))
+        return hit
+
+    @property
+    def jump_c_acc(self):
+        return (1 - self.solver.alpha_f) / (1 - self.solver.alpha_m)
+
+    def Jump(self, run):
+        """Runs a jump kernel ``run(inv1, phi1, fresh1, inv2, phi2, fresh2, reuse2, K) → code`` (the solves of
+        :func:`~fncf_exu.system.step_kernels.kkt_jump`) with the KKT inverse cached per active set, rotated into the
+        current frame where the equations are equivariant and refined against the exact matrix K (small dense
+        systems: matrix products, no LAPACK call per jump). A stale solve leaves the state untouched: K is
+        re-inverted and the kernel runs again, the solves before the stale one repeating what they did."""
+        problem = self._problem
+        n = problem.nq + problem.nc
+        K = self._kkt_matrix
+        if K is None or K.shape[0] != n:
+            K = self._kkt_matrix = np.empty((n, n))
         entry = self._kkt.get(problem.key)
-        rotated = None
-        if entry is not None:
-            Kinv, frame0 = entry
-            phi = problem.frame_angle(self._q) - frame0
-            rotated = Kinv if phi == 0.0 or problem._px.size == 0 else _rotated(problem, Kinv, phi)
-
-        def solve(rhs):
-            nonlocal rotated
-            if rotated is not None:
-                tol = REFINEMENT_TOLERANCE * max(float(np.abs(rhs).max()), 1e-300)
-                x = rotated @ rhs
-                for _ in range(REFINEMENT_SWEEPS):
-                    r = rhs - K @ x
-                    if float(np.abs(r).max()) <= tol:
-                        return x
-                    x = x + rotated @ r
-            Kinv = la.inv(K, check_finite=False)
+        spec1 = (_NO_INVERSE, 0.0, False) if entry is None else (entry[0], problem.frame_angle(self._q) - entry[1],
+                                                                 False)
+        spec2, reuse = (_NO_INVERSE, 0.0, False), True
+        while True:
+            code = run(*spec1, *spec2, reuse, K)
+            if code == SK.JUMP_DONE:
+                return
+            Kinv = np.ascontiguousarray(la.inv(K, check_finite=False))
             self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
             self.solver.stats.projection_factorizations += 1
-            rotated = Kinv
-            return Kinv @ rhs
-
-        return solve
+            if code == SK.FIRST_SOLVE_STALE:       # the second solve then refines with it
+                spec1, reuse = (Kinv, 0.0, True), True
+            else:
+                spec2, reuse = (Kinv, 0.0, True), False
 
     def _activate_for(self, impulse):
         basis, problem = self.basis, self._problem
@@ -287,21 +290,4 @@ class DynamicSolver:
                                                            for x in (state.q, state.v, state.a, state.acc, state.lam))
 
 
-def _rotated(problem, X, phi):
-    """R X Rᵀ, R the matrix of ``problem.rotate(·, phi)`` on [q; λ] (rows, then columns, pair by pair)."""
-    c, s = np.cos(phi), np.sin(phi)
-    px, py = problem._px, problem._py
-    Y = X.copy()
-    xa, ya = X[px], X[py]
-    Y[px], Y[py] = c * xa - s * ya, s * xa + c * ya
-    xa, ya = Y[:, px], Y[:, py]
-    Y[:, px], Y[:, py] = c * xa - s * ya, s * xa + c * ya
-    return Y
-
-
-def _acceleration_term_change(A, F1, v_old, v_new):
-    """Δ(q̇ᵀH q̇ + 2 Ċ_q q̇) of a velocity jump (the ∂²c/∂t² and F'' q parts do not change)."""
-    cq, cl = A.c_quad, A.c_lin
-    quad = 2.0 * cq["coef"] * (v_new[cq["j"]] * v_new[cq["k"]] - v_old[cq["j"]] * v_old[cq["k"]])
-    lin = cl["coef"] * (2.0 * F1[cl["fn"]] * (v_new[cl["j"]] - v_old[cl["j"]]))
-    return np.bincount(np.concatenate([cq["row"], cl["row"]]), np.concatenate([quad, lin]), minlength=A.nc)
+_NO_INVERSE = np.zeros((0, 0))
