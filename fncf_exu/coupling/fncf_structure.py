@@ -23,8 +23,9 @@ import numpy as np
 
 from fncf_exu import system as fs
 from fncf_exu.coupling.modal_boundary import ModalBoundary
-from fncf_exu.errors import SettingsError
+from fncf_exu.errors import LoadError, SettingsError
 from fncf_exu.items.load_body_external import LoadBodyExternal
+from fncf_exu.system import step_kernels as SK
 from fncf_exu.system.stepper import DynamicSolver
 
 UNRESOLVED = ("quasi-static", "integrated")
@@ -96,14 +97,32 @@ class FNCFStructure(ModalBoundary):
         self._loaded_modes = np.flatnonzero(self._loaded)
         self.held = np.zeros(self.m)               # modal force over the next step
         self.held_moment = 0.0
-        self.damping_dissipation = 0.0
-        self.drive_work = 0.0
-        self.drive_impulse = 0.0
-        self.impulse_work = 0.0                    # work of the applied jumps on the body
-        self.load_work = 0.0                       # work of the held forces (and moments)
+        # drive work and impulse, damping dissipation, work of the jumps and of the held forces (and moments), and
+        # the drive power and torque now: one array the compiled books update in place
+        self._books = np.zeros(SK.N_BOOKS)
         self.received_impulse = np.zeros(self.mbs.full.nq)   # Σ generalized impulses (jumps + held force · dt)
-        self._powers = self._step_powers()
+        self._books[SK.POWER], self._books[SK.TORQUE] = self._step_powers()
         self._Q_prev = np.zeros(self.mbs.full.nq)
+        self._Q = np.zeros(self.mbs.full.nq)
+        self._low_c = np.ascontiguousarray(self.low, dtype=np.bool_)
+        self._kernel_cache = {}                    # per active set: the compiled books' index arrays (or None)
+
+    # ------------------------------------------------------------------ books
+
+    def _book(index, doc):
+        def get(self):
+            return float(self._books[index])
+
+        def put(self, value):
+            self._books[index] = value
+        return property(get, put, doc=doc)
+
+    drive_work = _book(SK.DRIVE_WORK, "Work of the drive constraint on the body [J].")
+    drive_impulse = _book(SK.DRIVE_IMPULSE, "∫ drive torque dt [N·m·s] (the jumps' impulsive part included).")
+    damping_dissipation = _book(SK.DAMPING, "Energy the structural damping took [J].")
+    impulse_work = _book(SK.IMPULSE_WORK, "Work of the applied jumps on the body [J].")
+    load_work = _book(SK.LOAD_WORK, "Work of the held forces and moments [J].")
+    del _book
 
     # ------------------------------------------------------------------ state
 
@@ -166,8 +185,10 @@ class FNCFStructure(ModalBoundary):
             qmap = p.arrays.qmap
             pj = qmap[j]
             pt = np.where(src[j] >= 0, qmap[np.maximum(src[j], 0)], -1)
-            hit = self._drive_cache[p.key] = (np.maximum(pj, 0), pj >= 0, np.maximum(pt, 0),
-                                              np.where(pt >= 0, sign[j], 0.0), int(p.arrays.cmap[self._drive_row]))
+            c = np.ascontiguousarray
+            hit = self._drive_cache[p.key] = (c(np.maximum(pj, 0), dtype=np.int64), c(pj >= 0), c(np.maximum(pt, 0),
+                                              dtype=np.int64), c(np.where(pt >= 0, sign[j], 0.0)),
+                                              int(p.arrays.cmap[self._drive_row]))
         return hit
 
     def _drive_factor(self):
@@ -175,9 +196,9 @@ class FNCFStructure(ModalBoundary):
         s = self.solver
         pj, live, pt, sign, _ = self._drive_positions()
         _, coef, fn = self._drive_terms
-        q = s.q
-        qj = q[pj] if live.all() else np.where(live, q[pj], 0.0)
-        return float((coef * s.function_rates()[fn]) @ qj), float((coef * s.function_values()[fn]) @ (sign * q[pt]))
+        F, F1 = s.jump_functions()
+        rate, lever = SK.drive_factor(s.q, F, F1, pj, live, pt, sign, coef, fn)
+        return float(rate), float(lever)
 
     def _step_powers(self, factor=None):
         """(drive power λ c_t, drive torque) now; ``factor``: the drive factor if known (it depends on q and t)."""
@@ -190,6 +211,25 @@ class FNCFStructure(ModalBoundary):
 
     # ------------------------------------------------------------------ stepping
 
+    def _kernel_arrays(self):
+        """The compiled books' arrays for the current active set: its drive row, damping and load indices; None
+        where the set's numbering is not the full one (then the books run in Python)."""
+        p = self.solver.problem
+        hit = self._kernel_cache.get(p.key, False)
+        if hit is False:
+            full = self.mbs.full
+            hit = None
+            if p.nq == full.nq and p.nc == full.nc:
+                pj, live, pt, sign, row = self._drive_positions()
+                _, coef, fn = self._drive_terms
+                c = np.ascontiguousarray
+                drive = (pj, live, pt, sign, c(coef, dtype=float), c(fn, dtype=np.int64), row)
+                r, col, d = p.arrays.d_coo
+                hit = (drive, (c(r, dtype=np.int64), c(col, dtype=np.int64), c(d, dtype=float)),
+                       self.load.kernel_indices(self.mbs))
+            self._kernel_cache[p.key] = hit
+        return hit
+
     def advance(self, extra_force=None):
         """Advance [t, t + dt] with the held contact force and ``extra_force`` (modal). Generalized-α takes a load as
         its value at the step's end (second order for smooth loads; a force held over one step acts, in effect, as
@@ -201,46 +241,84 @@ class FNCFStructure(ModalBoundary):
         values = self.load.values(moment=self.held_moment, modal=modal)
         s = self.solver
         s.SetLoadValues(self.load, values)
-        q0 = s.full_vector(s.q)
+        problem, arrays = s.problem, self._kernel_arrays()
+        q0 = s.q.copy() if arrays is not None else s.full_vector(s.q)
         v0 = s.v.copy()
-        p0, tau0 = self._powers
         s.SolveSteps(1)
-        self._powers = p1, tau1 = self._step_powers()
-        h = self.dt
-        self.drive_work += 0.5 * h * (p0 + p1)
-        self.drive_impulse += 0.5 * h * (tau0 + tau1)
+        B = self._books
+        if arrays is not None and s.problem is problem:      # one compiled call for the step's books
+            (pj, live, pt, sign, coef, fn, row), damping, load_idx = arrays
+            F, F1 = s.jump_functions()
+            SK.structure_step_books(B, q0, v0, s.q, s.v, s.lam, F, F1, values, self.dt, pj, live, pt, sign, coef, fn,
+                                    row, *damping, *load_idx, self._Q, self._Q_prev, self.received_impulse)
+            self._damping_before = damping
+        else:
+            self._advance_books(q0, v0, values)
+        self.held = np.zeros(self.m)
+        self.held_moment = 0.0
+
+    def _advance_books(self, q0, v0, values):
+        """structure_step_books in Python, for a step whose active set changed or is not the full numbering."""
+        s, h, B = self.solver, self.dt, self._books
+        p0, tau0 = B[SK.POWER], B[SK.TORQUE]
+        damping_before = self._damping_before
+        p1, tau1 = self._step_powers()
+        B[SK.POWER], B[SK.TORQUE] = p1, tau1
+        B[SK.DRIVE_WORK] += 0.5 * h * (p0 + p1)
+        B[SK.DRIVE_IMPULSE] += 0.5 * h * (tau0 + tau1)
         if v0.size == s.v.size:
             vm = 0.5 * (v0 + s.v)           # h v̄ᵀDv̄: exactly what the trapezoidal rule (ρ∞ = 1) dissipates
-            self.damping_dissipation += h * _quadratic(s.problem.arrays.d_coo, vm)
+            B[SK.DAMPING] += h * _quadratic(s.problem.arrays.d_coo, vm)
         else:                               # the active set changed in the step: the trapezoid of the powers
-            self.damping_dissipation += 0.5 * h * (_quadratic(self._damping_before, v0)
-                                                   + _quadratic(s.problem.arrays.d_coo, s.v))
+            B[SK.DAMPING] += 0.5 * h * (_quadratic(damping_before, v0) + _quadratic(s.problem.arrays.d_coo, s.v))
         q1 = s.full_vector(s.q)
         Q = self.load.generalized(self.mbs, q1, values)
         # generalized-α samples the load at the step's end; its work over the step is the trapezoid of the loads
         # at both ends (exact at ρ∞ = 1 for the modal and force columns)
-        self.load_work += float((0.5 * (self._Q_prev + Q)) @ (q1 - q0))
+        B[SK.LOAD_WORK] += float((0.5 * (self._Q_prev + Q)) @ (q1 - q0))
         self._Q_prev = Q
         self.received_impulse += h * Q
-        self.held = np.zeros(self.m)
-        self.held_moment = 0.0
 
     def apply_impulse(self, modal, moment):
         """A contact impulse now: ``modal`` (Φᵀ j, body frame) jumps the low modes' velocities and is held as a force
         over the next step on the others; ``moment`` (world, about the pin) is reacted by the drive at once."""
-        modal = np.asarray(modal, dtype=float)
+        modal = np.ascontiguousarray(modal, dtype=float)
+        moment = float(moment)
+        if modal.shape != (self.m,) or not (np.isfinite(modal).all() and np.isfinite(moment)):
+            raise LoadError(f"a contact impulse needs {self.m} finite modal values and a finite moment, got shape "
+                            f"{modal.shape} and {moment!r}")
         s = self.solver
+        arrays = self._kernel_arrays()
+        if arrays is None or hasattr(s.basis, "threshold_abs"):      # (a variable basis may wake modes first)
+            return self._apply_impulse_python(modal, moment)
+        (pj, live, pt, sign, coef, fn, row), damping, load_idx = arrays
+        held = self.held.copy()
+        F, F1 = s.jump_functions()
+        kkt, c_acc = s.jump_arrays(), s.jump_c_acc
+        mu = np.empty(s.problem.nc)
+
+        def run(*spec):                     # one compiled call: generalized impulse, jump, books
+            return SK.structure_jump(self._books, held, self.received_impulse, modal, self._low_c, moment, self.dt,
+                                     s.q, s.v, s.a, s.acc, s.lam, F, F1, *kkt, *spec[:-1], c_acc, spec[-1], mu,
+                                     *load_idx, pj, live, pt, sign, coef, fn, row)
+
+        s.Jump(run)
+        self.held = held
+        self._damping_before = damping
+
+    def _apply_impulse_python(self, modal, moment):
+        s, B = self.solver, self._books
         jump = self.load.values(moment=moment, modal=np.where(self.low, modal, 0.0)[:self.n_body])
         g = self.load.generalized(self.mbs, s.full_vector(s.q), jump)
         rate, lever = self._drive_factor()
         mu, work = s.ApplyImpulse(g)
         mu_drive = float(mu[self._drive_row])
-        self.drive_work += mu_drive * rate
-        self.drive_impulse += -mu_drive * lever
-        self.impulse_work += work
+        B[SK.DRIVE_WORK] += mu_drive * rate
+        B[SK.DRIVE_IMPULSE] += -mu_drive * lever
+        B[SK.IMPULSE_WORK] += work
         self.received_impulse += g
         self.held = self.held + np.where(self.low, 0.0, modal / self.dt)
-        self._powers = self._step_powers((rate, lever))      # a jump changes q̇ only: the same drive factor
+        B[SK.POWER], B[SK.TORQUE] = self._step_powers((rate, lever))  # a jump changes q̇ only: the same drive factor
 
     def apply_force(self, modal, moment):
         """A force over the coming step (modal Φᵀ f and its world moment about the pin), on all modes."""
@@ -255,7 +333,7 @@ class FNCFStructure(ModalBoundary):
 def _quadratic(coo, v):
     """vᵀDv of a COO matrix (rows, cols, values)."""
     r, c, d = coo
-    return float((d * v[r]) @ v[c])
+    return float(SK.coo_quadratic(r, c, np.ascontiguousarray(d, dtype=float), np.ascontiguousarray(v, dtype=float)))
 
 
 def _row_terms(c_lin, row):

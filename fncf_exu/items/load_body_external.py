@@ -16,6 +16,7 @@ import numpy as np
 from fncf_exu.errors import LoadError
 from fncf_exu.items.load_torque_vector import _torque_matrix
 from fncf_exu.system.assembly import TimeFunction
+from fncf_exu.system.step_kernels import external_generalized
 
 
 @dataclass(eq=False)
@@ -72,20 +73,27 @@ class LoadBodyExternal:
     def set(self, values):
         self._values[:] = values
 
-    def generalized(self, mbs, q_full, values):
-        """Q (full numbering) of column values ``values`` at the full coordinates ``q_full`` (an impulse's
-        generalized impulse when ``values`` are impulses)."""
+    def kernel_indices(self, mbs):
+        """(t, ρ, δ indices in full numbering, the unit torque matrix): what
+        :func:`~fncf_exu.system.step_kernels.external_generalized` reads, per assembled system."""
         key = (id(mbs), mbs.version)
         cached = getattr(self, "_generalized_data", None)
-        if cached is None or cached[0] != key:       # per assembled system: indices and the unit torque matrix
+        if cached is None or cached[0] != key:
             obj = mbs.objects[self.body]
             body, lay = obj.body, obj.layout()
             idx = mbs.coordinate_index(self.body)
-            cached = self._generalized_data = (key, idx[lay.t], idx[lay.rho], idx[lay.delta],
-                                               _torque_matrix(body.spec, np.array([1.0]), 0), mbs.full.nq)
-        _, t, rho, delta, unit_torque, nq = cached
-        Q = np.zeros(nq)
-        Q[t] = values[:2]
-        Q[rho] = values[2] * (unit_torque @ q_full[rho])
-        Q[delta] = values[3:]
+            c = np.ascontiguousarray
+            cached = self._generalized_data = (key, (c(idx[lay.t], dtype=np.int64), c(idx[lay.rho], dtype=np.int64),
+                                                     c(idx[lay.delta], dtype=np.int64),
+                                                     c(_torque_matrix(body.spec, np.array([1.0]), 0), dtype=float)),
+                                               mbs.full.nq)
+        return cached[1]
+
+    def generalized(self, mbs, q_full, values):
+        """Q (full numbering) of column values ``values`` at the full coordinates ``q_full`` (an impulse's
+        generalized impulse when ``values`` are impulses)."""
+        indices = self.kernel_indices(mbs)
+        Q = np.zeros(self._generalized_data[2])
+        external_generalized(Q, np.ascontiguousarray(q_full, dtype=float), np.ascontiguousarray(values, dtype=float),
+                             *indices)
         return Q

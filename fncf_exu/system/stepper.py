@@ -54,6 +54,7 @@ class DynamicSolver:
         self._kkt = {}
         self._kkt_matrix = None
         self._jump_cache = {}
+        self._step_args = None
         self._jacobian_index = {}
         self._wall = 0.0
         return self
@@ -132,6 +133,19 @@ class DynamicSolver:
             raise SettingsError(f"SolveSteps({n}) runs past the last of timeIntegration.numberOfSteps="
                                 f"{run.n_steps} steps (completed {self.i})")
         start = time.perf_counter()
+        if n == 1 and self._single_step_ready():
+            self.mbs._run_table = (run.times, run.tables.values)
+            try:
+                self._single_step()
+            except (SolverDivergenceError, LoadError) as err:
+                self.result.store_sensors()
+                err.partial_result = self.result
+                raise
+            finally:
+                self.mbs._run_table = None
+                self.mbs._load_values_t = None
+                self._wall += time.perf_counter() - start
+            return self.t
         mbs = self.mbs
         mbs._run_table = (run.times, run.tables.values) if run.tables is not None else None
         try:
@@ -162,6 +176,64 @@ class DynamicSolver:
             mbs._load_values_t = None
             self._wall += time.perf_counter() - start
         return self.t
+
+    def _single_step_ready(self):
+        """The one-step path applies: the compiled engine with no basis decisions (no SELECT) and no checkpoint,
+        the step's loads valid."""
+        run = self.run
+        if not run.compiled or self._in_kernel or self._selection[0] != 0 or run.checkpoints.every_steps:
+            return False
+        tables = run.tables
+        return self.i + 1 < tables.n_valid or (tables.error is None and self.i + 1 <= tables.n_valid)
+
+    def _single_step(self):
+        """One step of :func:`~fncf_exu.system.main_system._compiled_loop` (the same kernel call, refresh and
+        error handling) with the kernel's arguments kept between steps: a co-simulation steps one step at a
+        time, and the loop's per-call set-up would cost more than the step."""
+        from fncf_exu.solvers import kernels
+        run, solver, problem, i = self.run, self.solver, self._problem, self.i
+        tables, times, h, result = run.tables, run.times, self.h, self.result
+        fresh_needed = False
+        while True:
+            Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], self._q, self._lam, fresh_needed)
+            args = self._step_args
+            if (args is None or args[0] is not problem or args[1] is not Jinv or args[2] != frame0
+                    or args[3] != fresh):
+                args = self._step_args = self._make_step_args(problem, Jinv, frame0, fresh)
+            _, _, _, _, P, group, px, py, ints, floats, basis, bound, rec, dropped = args
+            status, i_ret, iterations, norms, self._selection[3] = kernels.integrate(
+                self._q, self._v, self._a, self._acc, self._lam, P, tables.values, times, Jinv, group, px, py, ints,
+                floats, self._selection, basis, bound, rec, i, i + 1,
+                ms._projection_data(solver, problem, times[i], self._q, tables))
+            if dropped:
+                ms._store_records(result, problem, rec, i, i_ret)
+            solver.stats.newton_iterations += iterations
+            solver.stats.factorizations += int(norms[3])
+            solver.stats.jacobian_updates += int(norms[3])
+            if status == kernels.DONE:
+                solver.stats.steps += 1
+                result.completed = self.i = i + 1
+                return
+            if status == kernels.REFRESH or (status == kernels.NOT_CONVERGED and not fresh):
+                fresh_needed = True
+                continue
+            ms._raise_status(solver, status, norms, i, times, problem)
+
+    def _make_step_args(self, problem, Jinv, frame0, fresh):
+        """The fixed arguments of the compiled loop's kernel call (as _compiled_loop builds them)."""
+        solver, nt = self.solver, self.solver.newton
+        h = self.h
+        corot = bool(solver.alpha_settings.corotationalFrame and problem.free_frame)
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, corot], dtype=np.int64)
+        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
+                           solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
+                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
+                           ms.CONVERGED_CONSTRAINTS * nt.constraintTolerance, solver.alpha_m, solver.alpha_f])
+        rec = ms._record_data(self.result, problem)
+        dropped = bool(self.result.q_index.size and np.any(rec[5] < 0))
+        return (problem, Jinv, frame0, fresh, problem.kernel_data(), problem.group, problem._px, problem._py, ints,
+                floats, problem.basis_data(self._dwell, self.run.tables.modal_loads),
+                problem.bound_data(solver.deflection_limits), rec, dropped)
 
     def FinalizeSolver(self):
         """Records and sensors of the steps so far (``mbs.GetSensorStoredData``); returns the Result."""
