@@ -29,6 +29,7 @@ from fncf_exu.system import step_kernels as SK
 from fncf_exu.system.stepper import DynamicSolver
 
 UNRESOLVED = ("quasi-static", "integrated")
+_NONE = np.zeros(0)
 DEFAULT_SPECTRAL_RADIUS = 1.0      # no numerical dissipation: the books close (tests/test_fncf_structure.py)
 
 
@@ -234,16 +235,28 @@ class FNCFStructure(ModalBoundary):
         """Advance [t, t + dt] with the held contact force and ``extra_force`` (modal). Generalized-α takes a load as
         its value at the step's end (second order for smooth loads; a force held over one step acts, in effect, as
         half in this step and half in the next)."""
-        f = self.held if extra_force is None else self.held + extra_force      # (held is never changed in place)
-        self.q_static = f[self._static] / self._omega2_static
-        modal = np.zeros(self.n_body)
-        modal[self._loaded_modes] = f[self._loaded_modes]
-        values = self.load.values(moment=self.held_moment, modal=modal)
         s = self.solver
-        s.SetLoadValues(self.load, values)
         problem, arrays = s.problem, self._kernel_arrays()
-        q0 = s.q.copy() if arrays is not None else s.full_vector(s.q)
-        v0 = s.v.copy()
+        row = s.load_row()
+        if arrays is not None and row is not None:      # one compiled call: the load row and the step's start
+            extra = _NONE if extra_force is None else np.ascontiguousarray(extra_force, dtype=float)
+            values, q0, v0 = np.empty(self.load.n_values), np.empty(s.q.size), np.empty(s.v.size)
+            self.q_static = np.empty(self._static.size)
+            if extra.size not in (0, self.m) or not SK.structure_load_row(
+                    self.held, extra, float(self.held_moment), self._static, self._omega2_static, self._loaded_modes,
+                    self.q_static, values, self.load._values, row, self.load.columns, s.q, s.v, q0, v0):
+                raise LoadError(f"the held contact force must be {self.m} finite modal values and a finite moment "
+                                f"(extra_force shape {extra.shape})")
+            self.mbs._load_values_t = None         # (as SetLoadValues: no cached row of the old values)
+        else:
+            f = self.held if extra_force is None else self.held + extra_force  # (held is never changed in place)
+            self.q_static = f[self._static] / self._omega2_static
+            modal = np.zeros(self.n_body)
+            modal[self._loaded_modes] = f[self._loaded_modes]
+            values = self.load.values(moment=self.held_moment, modal=modal)
+            s.SetLoadValues(self.load, values)
+            q0 = s.q.copy() if arrays is not None else s.full_vector(s.q)
+            v0 = s.v.copy()
         s.SolveSteps(1)
         B = self._books
         if arrays is not None and s.problem is problem:      # one compiled call for the step's books

@@ -235,3 +235,32 @@ def structure_jump(books, held, received, modal, low, moment, dt, q, v, a, acc, 
     lm = lam[drive_pos] if drive_pos >= 0 else 0.0       # a jump changes q̇ only: the same drive factor
     books[POWER], books[TORQUE] = lm * rate, -lm * lever
     return code
+
+
+@njit(cache=True)
+def structure_load_row(held, extra, held_moment, static, omega2_static, loaded, q_static, values, item_values, row,
+                       columns, q, v, q0, v0):
+    """FNCFStructure's load for the coming step from its held modal force f = held (+ ``extra``, size 0: none):
+    the unresolved modes' quasi-static q_k = f_k/ω_k² into ``q_static``, LoadBodyExternal's column values
+    (0, 0, held moment, f on the loaded body modes) into ``values``, the item's values and the tabulated ``row``
+    (size 0: none); q0, v0 ← q, v (the step's start). Returns False, writing nothing, if a value is not finite."""
+    m = held.size
+    f = np.empty(m)
+    for k in range(m):
+        f[k] = held[k] + extra[k] if extra.size else held[k]
+    values[:] = 0.0
+    values[2] = held_moment
+    for k in range(loaded.size):
+        values[3 + loaded[k]] = f[loaded[k]]
+    for k in range(values.size):
+        if not np.isfinite(values[k]):
+            return False
+    for k in range(static.size):
+        q_static[k] = f[static[k]] / omega2_static[k]
+    item_values[:] = values
+    if row.size:
+        for k in range(columns.size):
+            row[columns[k]] = values[k]
+    q0[:] = q
+    v0[:] = v
+    return True

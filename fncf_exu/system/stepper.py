@@ -123,6 +123,15 @@ class DynamicSolver:
                 tables.modal_loads[self.i] = tables.values[self.i] @ self._problem.modal_patterns
         self.mbs._load_values_t = None
 
+    def load_row(self):
+        """The tabulated row (a view) that :meth:`SetLoadValues` writes for the coming step; None where it would
+        write more than the row (no table, past the end, or the predictive basis' modal load table)."""
+        run = self.run
+        tables = run.tables if run is not None else None
+        if tables is None or self.i >= run.n_steps or tables.modal_loads.shape[0] == tables.values.shape[0]:
+            return None
+        return tables.values[self.i]
+
     # ---- stepping ----------------------------------------------------------------------------
     def SolveSteps(self, n=1):
         """Advance n steps (the basis may change the active set in between); returns the time reached."""
@@ -200,11 +209,16 @@ class DynamicSolver:
             if (args is None or args[0] is not problem or args[1] is not Jinv or args[2] != frame0
                     or args[3] != fresh):
                 args = self._step_args = self._make_step_args(problem, Jinv, frame0, fresh)
-            _, _, _, _, P, group, px, py, ints, floats, basis, bound, rec, dropped = args
+            _, _, _, _, P, group, px, py, ints, floats, basis, bound, rec, dropped, projection = args
+            # the projection's columns are cached per set: their tuple is rebuilt only when the cache's entry is
+            if projection is None or solver.cache.get((problem.key, "projection-columns")) is not projection[0]:
+                projection = (None, ms._projection_data(solver, problem, times[i], self._q, tables))
+                if problem._rot[0] >= 0 and projection[1][-2][0]:
+                    projection = (solver.cache.get((problem.key, "projection-columns")), projection[1])
+                    self._step_args = args[:-1] + (projection,)
             status, i_ret, iterations, norms, self._selection[3] = kernels.integrate(
                 self._q, self._v, self._a, self._acc, self._lam, P, tables.values, times, Jinv, group, px, py, ints,
-                floats, self._selection, basis, bound, rec, i, i + 1,
-                ms._projection_data(solver, problem, times[i], self._q, tables))
+                floats, self._selection, basis, bound, rec, i, i + 1, projection[1])
             if dropped:
                 ms._store_records(result, problem, rec, i, i_ret)
             solver.stats.newton_iterations += iterations
@@ -233,7 +247,7 @@ class DynamicSolver:
         dropped = bool(self.result.q_index.size and np.any(rec[5] < 0))
         return (problem, Jinv, frame0, fresh, problem.kernel_data(), problem.group, problem._px, problem._py, ints,
                 floats, problem.basis_data(self._dwell, self.run.tables.modal_loads),
-                problem.bound_data(solver.deflection_limits), rec, dropped)
+                problem.bound_data(solver.deflection_limits), rec, dropped, None)
 
     def FinalizeSolver(self):
         """Records and sensors of the steps so far (``mbs.GetSensorStoredData``); returns the Result."""
@@ -363,3 +377,4 @@ class DynamicSolver:
 
 
 _NO_INVERSE = np.zeros((0, 0))
+
