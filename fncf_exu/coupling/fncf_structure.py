@@ -19,6 +19,8 @@ body's physics is the one written in the items, and a variable basis runs on it.
   then integrates modes with ω·dt up to 15 at the DEM step, and the held forces pump them (measured: the
   sphere-impact audit creates 176 % of the impact energy at ρ∞ = 1, 15 % at ρ∞ = 0).
 """
+from types import SimpleNamespace
+
 import numpy as np
 
 from fncf_exu import system as fs
@@ -106,7 +108,9 @@ class FNCFStructure(ModalBoundary):
         self._Q_prev = np.zeros(self.mbs.full.nq)
         self._Q = np.zeros(self.mbs.full.nq)
         self._low_c = np.ascontiguousarray(self.low, dtype=np.bool_)
-        self._kernel_cache = {}                    # per active set: the compiled books' index arrays (or None)
+        self._kernel_cache = {}                    # per active set: the compiled books' arguments (or None)
+        self._plan = None
+        self._wakes = hasattr(self.solver.basis, "threshold_abs")   # a variable basis: impulses may wake modes
 
     # ------------------------------------------------------------------ books
 
@@ -213,9 +217,13 @@ class FNCFStructure(ModalBoundary):
     # ------------------------------------------------------------------ stepping
 
     def _kernel_arrays(self):
-        """The compiled books' arrays for the current active set: its drive row, damping and load indices; None
-        where the set's numbering is not the full one (then the books run in Python)."""
+        """The compiled books' arguments for the current active set (its drive row, damping and load indices, the
+        step's buffers), kept while the set is; None where the set's numbering is not the full one (then the books
+        run in Python)."""
         p = self.solver.problem
+        plan = self._plan
+        if plan is not None and plan[0] is p:
+            return plan[1]
         hit = self._kernel_cache.get(p.key, False)
         if hit is False:
             full = self.mbs.full
@@ -226,9 +234,14 @@ class FNCFStructure(ModalBoundary):
                 c = np.ascontiguousarray
                 drive = (pj, live, pt, sign, c(coef, dtype=float), c(fn, dtype=np.int64), row)
                 r, col, d = p.arrays.d_coo
-                hit = (drive, (c(r, dtype=np.int64), c(col, dtype=np.int64), c(d, dtype=float)),
-                       self.load.kernel_indices(self.mbs))
+                damping = (c(r, dtype=np.int64), c(col, dtype=np.int64), c(d, dtype=float))
+                load_idx = self.load.kernel_indices(self.mbs)
+                buffers = (np.empty(self.load.n_values), np.empty(p.nq), np.empty(p.nq))
+                hit = SimpleNamespace(buffers=buffers, damping=damping, books=(
+                    self.dt, *drive, *damping, *load_idx, self._Q, self._Q_prev, self.received_impulse),
+                    jump=(*load_idx, *drive))
             self._kernel_cache[p.key] = hit
+        self._plan = (p, hit)
         return hit
 
     def advance(self, extra_force=None):
@@ -236,11 +249,11 @@ class FNCFStructure(ModalBoundary):
         its value at the step's end (second order for smooth loads; a force held over one step acts, in effect, as
         half in this step and half in the next)."""
         s = self.solver
-        problem, arrays = s.problem, self._kernel_arrays()
-        row = s.load_row()
-        if arrays is not None and row is not None:      # one compiled call: the load row and the step's start
+        problem, plan = s.problem, self._kernel_arrays()
+        row = s.load_row() if plan is not None else None
+        if row is not None:                 # one compiled call: the load row and the step's start
             extra = _NONE if extra_force is None else np.ascontiguousarray(extra_force, dtype=float)
-            values, q0, v0 = np.empty(self.load.n_values), np.empty(s.q.size), np.empty(s.v.size)
+            values, q0, v0 = plan.buffers
             self.q_static = np.empty(self._static.size)
             if extra.size not in (0, self.m) or not SK.structure_load_row(
                     self.held, extra, float(self.held_moment), self._static, self._omega2_static, self._loaded_modes,
@@ -255,16 +268,13 @@ class FNCFStructure(ModalBoundary):
             modal[self._loaded_modes] = f[self._loaded_modes]
             values = self.load.values(moment=self.held_moment, modal=modal)
             s.SetLoadValues(self.load, values)
-            q0 = s.q.copy() if arrays is not None else s.full_vector(s.q)
+            q0 = s.q.copy() if plan is not None else s.full_vector(s.q)
             v0 = s.v.copy()
         s.SolveSteps(1)
-        B = self._books
-        if arrays is not None and s.problem is problem:      # one compiled call for the step's books
-            (pj, live, pt, sign, coef, fn, row), damping, load_idx = arrays
+        if plan is not None and s.problem is problem:        # one compiled call for the step's books
             F, F1 = s.jump_functions()
-            SK.structure_step_books(B, q0, v0, s.q, s.v, s.lam, F, F1, values, self.dt, pj, live, pt, sign, coef, fn,
-                                    row, *damping, *load_idx, self._Q, self._Q_prev, self.received_impulse)
-            self._damping_before = damping
+            SK.structure_step_books(self._books, q0, v0, s.q, s.v, s.lam, F, F1, values, *plan.books)
+            self._damping_before = plan.damping
         else:
             self._advance_books(q0, v0, values)
         self.held = np.zeros(self.m)
@@ -289,7 +299,7 @@ class FNCFStructure(ModalBoundary):
         # generalized-α samples the load at the step's end; its work over the step is the trapezoid of the loads
         # at both ends (exact at ρ∞ = 1 for the modal and force columns)
         B[SK.LOAD_WORK] += float((0.5 * (self._Q_prev + Q)) @ (q1 - q0))
-        self._Q_prev = Q
+        self._Q_prev[:] = Q                 # (in place: the compiled books hold these arrays)
         self.received_impulse += h * Q
 
     def apply_impulse(self, modal, moment):
@@ -297,29 +307,28 @@ class FNCFStructure(ModalBoundary):
         over the next step on the others; ``moment`` (world, about the pin) is reacted by the drive at once."""
         modal = np.ascontiguousarray(modal, dtype=float)
         moment = float(moment)
-        if modal.shape != (self.m,) or not (np.isfinite(modal).all() and np.isfinite(moment)):
-            raise LoadError(f"a contact impulse needs {self.m} finite modal values and a finite moment, got shape "
-                            f"{modal.shape} and {moment!r}")
         s = self.solver
-        arrays = self._kernel_arrays()
-        if arrays is None or hasattr(s.basis, "threshold_abs"):      # (a variable basis may wake modes first)
+        plan = self._kernel_arrays()
+        if modal.shape != (self.m,) or plan is None or self._wakes:     # (a variable basis may wake modes first)
             return self._apply_impulse_python(modal, moment)
-        (pj, live, pt, sign, coef, fn, row), damping, load_idx = arrays
         held = self.held.copy()
         F, F1 = s.jump_functions()
-        kkt, c_acc = s.jump_arrays(), s.jump_c_acc
+        kkt, c_acc, tail = s.jump_arrays(), s.jump_c_acc, plan.jump
         mu = np.empty(s.problem.nc)
 
         def run(*spec):                     # one compiled call: generalized impulse, jump, books
             return SK.structure_jump(self._books, held, self.received_impulse, modal, self._low_c, moment, self.dt,
                                      s.q, s.v, s.a, s.acc, s.lam, F, F1, *kkt, *spec[:-1], c_acc, spec[-1], mu,
-                                     *load_idx, pj, live, pt, sign, coef, fn, row)
+                                     *tail)
 
-        s.Jump(run)
+        if s.Jump(run) == SK.NOT_FINITE:
+            raise LoadError(f"a contact impulse needs finite modal values and moment, got {modal!r}, {moment!r}")
         self.held = held
-        self._damping_before = damping
+        self._damping_before = plan.damping
 
     def _apply_impulse_python(self, modal, moment):
+        if modal.shape != (self.m,):
+            raise LoadError(f"a contact impulse needs {self.m} modal values, got shape {modal.shape}")
         s, B = self.solver, self._books
         jump = self.load.values(moment=moment, modal=np.where(self.low, modal, 0.0)[:self.n_body])
         g = self.load.generalized(self.mbs, s.full_vector(s.q), jump)

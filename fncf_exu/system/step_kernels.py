@@ -12,7 +12,7 @@ from numba import njit
 
 REFINEMENT_SWEEPS = 12          # sweeps of the cached (stale, rotated) KKT inverse before re-inverting
 REFINEMENT_TOLERANCE = 1e-13
-JUMP_DONE, FIRST_SOLVE_STALE, SECOND_SOLVE_STALE = 0, 1, 2
+JUMP_DONE, FIRST_SOLVE_STALE, SECOND_SOLVE_STALE, NOT_FINITE = 0, 1, 2, 3
 # FNCFStructure's books (one array, updated in place by the kernels)
 DRIVE_WORK, DRIVE_IMPULSE, DAMPING, IMPULSE_WORK, LOAD_WORK, POWER, TORQUE = range(7)
 N_BOOKS = 7
@@ -211,7 +211,12 @@ def structure_jump(books, held, received, modal, low, moment, dt, q, v, a, acc, 
     ``low`` (the body's first delta_idx.size) and its ``moment`` about the pin, as LoadBodyExternal's generalized
     impulse (:func:`kkt_jump`); the others' part is held as a force over the next step (``held`` += modal/dt);
     the books take the drive's impulsive work μ c_t, the jump's work and the new drive power. Returns kkt_jump's
-    code (not JUMP_DONE: nothing changed)."""
+    code, NOT_FINITE for a non-finite impulse (not JUMP_DONE: nothing changed)."""
+    if not np.isfinite(moment):
+        return NOT_FINITE
+    for k in range(modal.size):
+        if not np.isfinite(modal[k]):
+            return NOT_FINITE
     nb = delta_idx.size
     values = np.zeros(3 + nb)
     values[2] = moment

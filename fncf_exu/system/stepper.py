@@ -51,6 +51,10 @@ class DynamicSolver:
             run.result.t[:] = run.times
         self._problem = run.problem
         self.i = 0                         # steps completed
+        self.jump_c_acc = (1 - self.solver.alpha_f) / (1 - self.solver.alpha_m)   # Δaux = c Δq̈ (as a step's)
+        t = run.tables
+        self._rows_contiguous = t is not None and all(x.dtype == np.float64 and x.flags.c_contiguous
+                                                      for x in (t.values, t.rates))
         self._kkt = {}
         self._kkt_matrix = None
         self._jump_cache = {}
@@ -294,6 +298,9 @@ class DynamicSolver:
 
     def jump_functions(self):
         """(F, F') now as contiguous arrays: the time functions a jump kernel reads."""
+        tables = self.run.tables
+        if self.i and tables is not None and self._rows_contiguous:
+            return tables.values[self.i - 1], tables.rates[self.i - 1]
         c = np.ascontiguousarray
         return c(self.function_values(), dtype=float), c(self.function_rates(), dtype=float)
 
@@ -313,16 +320,13 @@ class DynamicSolver:
                 c(problem._px, dtype=i64), c(problem._py, dtype=i64))
         return hit
 
-    @property
-    def jump_c_acc(self):
-        return (1 - self.solver.alpha_f) / (1 - self.solver.alpha_m)
-
     def Jump(self, run):
         """Runs a jump kernel ``run(inv1, phi1, fresh1, inv2, phi2, fresh2, reuse2, K) → code`` (the solves of
         :func:`~fncf_exu.system.step_kernels.kkt_jump`) with the KKT inverse cached per active set, rotated into the
         current frame where the equations are equivariant and refined against the exact matrix K (small dense
         systems: matrix products, no LAPACK call per jump). A stale solve leaves the state untouched: K is
-        re-inverted and the kernel runs again, the solves before the stale one repeating what they did."""
+        re-inverted and the kernel runs again, the solves before the stale one repeating what they did. Returns the
+        kernel's last code (JUMP_DONE, or its own)."""
         problem = self._problem
         n = problem.nq + problem.nc
         K = self._kkt_matrix
@@ -334,8 +338,8 @@ class DynamicSolver:
         spec2, reuse = (_NO_INVERSE, 0.0, False), True
         while True:
             code = run(*spec1, *spec2, reuse, K)
-            if code == SK.JUMP_DONE:
-                return
+            if code not in (SK.FIRST_SOLVE_STALE, SK.SECOND_SOLVE_STALE):
+                return code
             Kinv = np.ascontiguousarray(la.inv(K, check_finite=False))
             self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
             self.solver.stats.projection_factorizations += 1
