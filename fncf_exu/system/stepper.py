@@ -203,7 +203,7 @@ class DynamicSolver:
         """One step of :func:`~fncf_exu.system.main_system._compiled_loop` (the same kernel call, refresh and
         error handling) with the kernel's arguments kept between steps: a co-simulation steps one step at a
         time, and the loop's per-call set-up would cost more than the step."""
-        from fncf_exu.solvers import kernels
+        kernels = _kernels()
         run, solver, problem, i = self.run, self.solver, self._problem, self.i
         tables, times, h, result = run.tables, run.times, self.h, self.result
         fresh_needed = False
@@ -333,7 +333,7 @@ class DynamicSolver:
         if K is None or K.shape[0] != n:
             K = self._kkt_matrix = np.empty((n, n))
         entry = self._kkt.get(problem.key)
-        spec1 = (_NO_INVERSE, 0.0, False) if entry is None else (entry[0], problem.frame_angle(self._q) - entry[1],
+        spec1 = (_NO_INVERSE, 0.0, False) if entry is None else (entry[0], _frame_angle(problem, self._q) - entry[1],
                                                                  False)
         spec2, reuse = (_NO_INVERSE, 0.0, False), True
         while True:
@@ -341,7 +341,7 @@ class DynamicSolver:
             if code not in (SK.FIRST_SOLVE_STALE, SK.SECOND_SOLVE_STALE):
                 return code
             Kinv = np.ascontiguousarray(la.inv(K, check_finite=False))
-            self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
+            self._kkt[problem.key] = (Kinv, _frame_angle(problem, self._q))
             self.solver.stats.projection_factorizations += 1
             if code == SK.FIRST_SOLVE_STALE:       # the second solve then refines with it
                 spec1, reuse = (Kinv, 0.0, True), True
@@ -381,4 +381,22 @@ class DynamicSolver:
 
 
 _NO_INVERSE = np.zeros((0, 0))
+
+
+def _frame_angle(problem, q):
+    """problem.frame_angle(q) (the same arctan2 of the same values) without np.real's overhead."""
+    c, s = problem._rot
+    return float(np.arctan2(q[s], q[c])) if c >= 0 else 0.0
+
+
+def _kernels():
+    """fncf_exu.solvers.kernels, imported on first use (as main_system does)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from fncf_exu.solvers import kernels
+        _KERNELS = kernels
+    return _KERNELS
+
+
+_KERNELS = None
 
