@@ -158,6 +158,57 @@ def test_stepping_reproduces_solve_dynamic_bitwise(rotor10):
     assert ref.active_modes.sum(axis=1).min() < 10          # the basis really changed the set
 
 
+def test_one_step_path_reproduces_solve_dynamic_bitwise(rotor10):
+    """A fixed basis stepped one step at a time takes the one-step path (the kernel's arguments kept between calls):
+    the same records and sensors as one SolveDynamic, as the general path in pieces of 7."""
+    def system():
+        return rotor_cyclic_system(rotor10, damping_ratio=0.02)
+
+    mbs = system()
+    ref = fs.SolveDynamic(mbs, fs.time_step_settings(1e-4, 0.03))
+    for piece in (1, 7):
+        mbs2 = system()
+        solver = DynamicSolver(mbs2, fs.time_step_settings(1e-4, 0.03)).InitializeSolver()
+        while solver.i < 300:
+            solver.SolveSteps(min(piece, 300 - solver.i))
+        res = solver.FinalizeSolver()
+        assert (solver._step_args is not None) == (piece == 1)          # the path under test ran
+        assert np.array_equal(res.delta, ref.delta) and np.array_equal(res.rec_lam, ref.rec_lam)
+        assert np.array_equal(mbs2.GetSensorStoredData(0), mbs.GetSensorStoredData(0))
+        assert res.info["newton_iterations"] == ref.info["newton_iterations"]
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.02])
+def test_compiled_books_are_the_python_books(rotor4, damping):
+    """FNCFStructure's compiled step and jump (load row, books, generalized impulse, KKT jump in one call each)
+    against its Python path (the same kernels' pieces called one by one): the same state bitwise, the same books
+    to round-off, over held forces, moments and impulses on a spinning, driven rotor."""
+    runs = []
+    for python in (False, True):
+        rng = np.random.default_rng(3)
+        f = FNCFStructure(rotor4, RotorDrive(t_start=0.0, t_full=0.002, profile="smooth"), 1e-4, damping, t_end=0.004)
+        if python:
+            f._kernel_arrays = lambda: None
+        e0 = f.energy()
+        for k in range(40):
+            if k % 3 == 1:
+                f.apply_impulse(1e-3 * rng.standard_normal(4), 1e-3 * rng.standard_normal())
+            if k % 5 == 2:
+                f.apply_force(rng.standard_normal(4), 0.1 * rng.standard_normal())
+            f.advance()
+        runs.append((f, e0))
+    (a, ea), (b, eb) = runs
+    assert np.array_equal(a.solver.q, b.solver.q) and np.array_equal(a.solver.v, b.solver.v)
+    assert np.array_equal(a.solver.lam, b.solver.lam)
+    for name in ("drive_work", "drive_impulse", "damping_dissipation", "impulse_work", "load_work"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x == pytest.approx(y, rel=1e-12, abs=1e-18), name
+    assert np.allclose(a.received_impulse, b.received_impulse, rtol=1e-12, atol=1e-18)
+    assert a.drive_work > 0 and a.impulse_work != 0 and a.load_work != 0          # every book was exercised
+    # the books close on both paths (ρ∞ = 1: the remainder is the trapezoid's, small against the work done)
+    assert abs(a.numerical_dissipation(ea)) < 1e-3 * (abs(a.drive_work) + abs(a.impulse_work) + abs(a.load_work))
+
+
 def test_variable_basis_an_impulse_wakes_its_modes(rotor10):
     basis = VariableBasis(10, threshold_abs=1e-14)
     f = FNCFStructure(rotor10, SPIN, 1e-4, 0.02, low_mode_limit=np.inf, t_end=0.02, basis=basis)
@@ -178,6 +229,10 @@ def test_bad_input_is_rejected(rotor4):
         f.load.values(modal=np.ones(3))
     with pytest.raises(LoadError, match="impulse"):
         f.solver.ApplyImpulse(np.ones(3))
+    with pytest.raises(LoadError, match="finite"):
+        f.apply_impulse(np.array([0.0, np.nan, 0.0, 0.0]), 0.0)
+    with pytest.raises(LoadError, match="modal values"):
+        f.apply_impulse(np.zeros(3), 0.0)
     f.advance()
     f.advance()
     with pytest.raises(SettingsError, match="numberOfSteps"):
