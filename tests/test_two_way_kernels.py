@@ -96,3 +96,17 @@ def test_contacts_sum_arbiters_in_lexsort_order_whatever_pymunks_hash_order():
     assert r1 == r2 and r1[0] > 0
     for x, y in zip(o1, o2):
         assert np.array_equal(x[:r1[0]] if x.shape[0] == n_a else x, y[:r1[0]] if y.shape[0] == n_a else y)
+
+
+def test_arbiter_order_is_numpys_lexsort_ties_included():
+    """The kernels' one-pass sort of the arbiters is np.lexsort by (point A x, y, point B x, y), ties (equal
+    coordinates, ±0) kept in pymunk's order."""
+    from fncf_exu.rotor.two_way_kernels import _lexsort4
+    rng = np.random.default_rng(1)
+    for trial in range(300):
+        n = int(rng.integers(0, 40))
+        af = rng.integers(0, 3, size=(n, 10)).astype(float) if trial % 2 else rng.standard_normal((n, 10))
+        if trial % 5 == 0 and n:
+            af[::2, 0], af[1::2, 0] = 0.0, -0.0
+        ref = np.lexsort(af[:, 3::-1].T) if n else np.zeros(0, dtype=np.int64)
+        assert np.array_equal(_lexsort4(af, n), ref)

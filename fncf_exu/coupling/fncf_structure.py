@@ -110,6 +110,8 @@ class FNCFStructure(ModalBoundary):
         self._low_c = np.ascontiguousarray(self.low, dtype=np.bool_)
         self._kernel_cache = {}                    # per active set: the compiled books' arguments (or None)
         self._plan = None
+        self._drive_at = (-1, 0.0, 0.0)
+        self._modal_layout = None
         self._wakes = hasattr(self.solver.basis, "threshold_abs")   # a variable basis: impulses may wake modes
 
     # ------------------------------------------------------------------ books
@@ -152,10 +154,32 @@ class FNCFStructure(ModalBoundary):
         return self._modal(self.solver.v, 0.0)
 
     def theta(self, t=None):
-        return float(self.drive.angle(self.t if t is None else t))
+        return self._drive_now()[1] if t is None else float(self.drive.angle(t))
 
     def theta_dot(self, t=None):
-        return float(self.drive.angular_velocity(self.t if t is None else t))
+        return self._drive_now()[2] if t is None else float(self.drive.angular_velocity(t))
+
+    def _drive_now(self):
+        """(step, θ, θ̇) of the drive now, evaluated once per step."""
+        now = self._drive_at
+        if now[0] != self.solver.i:
+            t = self.t
+            now = self._drive_at = (self.solver.i, float(self.drive.angle(t)), float(self.drive.angular_velocity(t)))
+        return now
+
+    def boundary_state(self):
+        """(θ, θ̇, q, v) now: what a coupling places its contact points with (q, v over all modes, as the
+        properties; the unresolved modes quasi-static)."""
+        p = self.solver.problem
+        lay = self._modal_layout
+        if lay is None or lay[0] is not p:
+            c = np.ascontiguousarray
+            lay = self._modal_layout = (p, c(p.active_modes, dtype=np.int64), c(p.lay.delta, dtype=np.int64))
+        q, v = np.empty(self.m), np.empty(self.m)
+        SK.modal_state(self.solver.q, self.solver.v, lay[1], lay[2], self._static,
+                       np.ascontiguousarray(self.q_static, dtype=float), q, v)
+        now = self._drive_now()
+        return now[1], now[2], q, v
 
     def kinetic_energy(self):
         v = self.solver.v

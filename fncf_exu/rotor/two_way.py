@@ -238,9 +238,12 @@ class CoupledDrum:
         s, dt = self.structure, self.dt
         if s.modes3 is not self._modes_src:
             self._geometry_arrays()
-        theta, w = s.theta(), s.theta_dot()
+        if hasattr(s, "boundary_state"):
+            theta, w, q, v = s.boundary_state()
+        else:
+            theta, w = s.theta(), s.theta_dot()
+            q, v = np.ascontiguousarray(s.q, dtype=float), np.ascontiguousarray(s.v, dtype=float)
         cth, sth = math.cos(theta), math.sin(theta)
-        q, v = np.ascontiguousarray(s.q, dtype=float), np.ascontiguousarray(s.v, dtype=float)
         near, colour = self._near_new, self._colour_new
         bad, dirty = K.near_and_colour(pos, vel, dt, cth, sth, q, *self._near_args, self._colour, self._near,
                                        N_COLOURS, self._p_body, near, colour)

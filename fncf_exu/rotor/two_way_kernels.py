@@ -294,6 +294,40 @@ def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, ed
 
 
 @njit(cache=True)
+def _lexsort4(af, n):
+    """np.lexsort of the rows of af[:n] by columns 0 (primary), 1, 2, 3: a stable sort on column 0, then the runs
+    of equal column 0 (rare: points coincide) sorted stably by the rest."""
+    key = np.empty(n)
+    for t in range(n):
+        key[t] = af[t, 0]
+    idx = np.argsort(key, kind="mergesort")
+    start = 0
+    while start < n:
+        end = start + 1
+        while end < n and af[idx[end], 0] == af[idx[start], 0]:
+            end += 1
+        for t in range(start + 1, end):               # insertion: moves only past strictly greater rows
+            x = idx[t]
+            u = t
+            while u > start and _row_less(af, x, idx[u - 1]):
+                idx[u] = idx[u - 1]
+                u -= 1
+            idx[u] = x
+        start = end
+    return idx
+
+
+@njit(cache=True)
+def _row_less(af, x, y):
+    for c in range(1, 4):
+        if af[x, c] < af[y, c]:
+            return True
+        if af[x, c] > af[y, c]:
+            return False
+    return False
+
+
+@njit(cache=True)
 def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy, dt, placed_row, placed,
              rotor_row, pos_out, vel_out, omega_out, points, impulses, sphere_of):
     """The step's contacts from pymunk's batch buffers (bodies: id; cog, velocity, ω; arbiters: body ids,
@@ -331,12 +365,7 @@ def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy
         omega_out[i] = fb[r, 4]
     n_arb = ai.shape[0]
     # pymunk lists arbiters in hash order (of ids that differ run to run): sums go in the order of where they are
-    idx = np.arange(n_arb)
-    for c in range(3, -1, -1):                        # np.lexsort: stable sorts, the last key (column 0) last
-        key = np.empty(n_arb)
-        for t in range(n_arb):
-            key[t] = af[idx[t], c]
-        idx = idx[np.argsort(key, kind="mergesort")]
+    idx = _lexsort4(af, n_arb)
     dissipation = 0.0
     rotor_work = 0.0
     n_rot = 0

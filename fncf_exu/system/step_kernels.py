@@ -269,3 +269,17 @@ def structure_load_row(held, extra, held_moment, static, omega2_static, loaded, 
     q0[:] = q
     v0[:] = v
     return True
+
+
+@njit(cache=True)
+def modal_state(q, v, active, delta_pos, static, q_static, q_out, v_out):
+    """The body's modal coordinates and velocities over all modes (zeroed first): the active modes' δ, δ̇ and the
+    quasi-static modes' q_static (no velocity)."""
+    q_out[:] = 0.0
+    v_out[:] = 0.0
+    for k in range(active.size):
+        q_out[active[k]] = q[delta_pos[k]]
+        v_out[active[k]] = v[delta_pos[k]]
+    for k in range(static.size):          # (over an active mode: the rigid limit's unresolved body mode)
+        q_out[static[k]] = q_static[k]
+        v_out[static[k]] = 0.0
