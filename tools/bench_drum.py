@@ -9,6 +9,7 @@ body stepped at every DEM step, fixed 50 modes) or one-way (the replay, variable
 """
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -29,6 +30,7 @@ def main(argv=None):
     args = p.parse_args(argv)
     out = output_dir(args, "bench_drum", quick=args.t_end != 1.0)
     rows = []
+    load = [os.getloadavg()[0]]            # a shared machine: the 1-minute load average before and after
     for r in range(args.repeats):
         dem = DrumDEM(DrumSettings(), contacts="none")
         pymunk_only = dem.run_dem_only(args.t_end)
@@ -45,14 +47,20 @@ def main(argv=None):
                      "ratio": summary["wall_time_s"] / pymunk_only, "mean_active_modes": summary["mean_active_modes"],
                      **{f"{k}_s": v for k, v in summary.get("coupling_split_s", {}).items()}})
         print(json.dumps(rows[-1]), file=sys.stderr)
+    load.append(os.getloadavg()[0])
     median = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
+    per_step = 1e6 / round(args.t_end / DrumSettings().dem_dt)      # s → µs per DEM step
     split = (f" (proxies {median['proxies_s']:.2f} + contacts {median['contacts_s']:.2f} + books {median['books_s']:.2f})"
              if "proxies_s" in median else "")
     text = (f"rotor-drum --coupling {args.coupling}, {args.modes} modes, t_end {args.t_end:g} s, {args.repeats} alternating "
             f"repeats (medians): pymunk alone {median['pymunk_only_s']:.2f} s; coupled loop "
             f"{median['coupled_loop_s']:.2f} s = DEM with contact reading {median['dem_s']:.2f} s + coupling "
             f"{median['coupling_s']:.2f} s{split} + structure {median['structure_s']:.2f} s; ratio **{median['ratio']:.2f}×** "
-            f"(all: {', '.join(format(r['ratio'], '.2f') for r in rows)}).\n")
+            f"(all: {', '.join(format(r['ratio'], '.2f') for r in rows)}). Per DEM step: pymunk alone "
+            f"{median['pymunk_only_s'] * per_step:.0f} µs, DEM {median['dem_s'] * per_step:.0f}, coupling "
+            f"{median['coupling_s'] * per_step:.0f}, structure {median['structure_s'] * per_step:.0f}, the rest of the "
+            f"loop {(median['coupled_loop_s'] - median['dem_s'] - median['coupling_s'] - median['structure_s']) * per_step:.0f}"
+            f" µs. Load average {load[0]:.1f} → {load[1]:.1f} (2 cores, shared).\n")
     (out / ("drum_cost.md" if args.coupling == "one-way" else "drum_cost_two_way.md")).write_text(text)
     print(text)
     return median, rows

@@ -13,6 +13,10 @@ body's physics is the one written in the items, and a variable basis runs on it.
   Not from the angular momentum: that needs the body's inertia split, which is the item's business.
 * Damping dissipation: h v̄ᵀDv̄ per step, v̄ the step's mean velocity, with the system's damping matrix: exactly
   what the trapezoidal rule (generalized-α at ρ∞ = 1, the default here) dissipates on the linear part.
+* Cost: per DEM step one compiled call writes the load row, the generalized-α step is the compiled loop's kernel,
+  one compiled call keeps the books, and a contact impulse is one compiled call (generalized impulse, KKT jump,
+  books; :mod:`fncf_exu.system.step_kernels`). Sets whose numbering is not the full one (a variable basis that
+  dropped modes) take the Python path, the same kernels' pieces one by one.
 * Modes with ω_k·dt > ``low_mode_limit`` (``unresolved="quasi-static"``, the default) are not in the FNCF body: they
   follow their held force quasi-statically, q_k = f_k/ω_k², without velocity, as in ModalStructure (the spin's
   load on them, ~1e-10 m at 100 rpm, is left out). ``"integrated"`` keeps every mode in the body: generalized-α

@@ -15,7 +15,8 @@ the reference :class:`~fncf_exu.coupling.modal_structure.ModalStructure`), and t
 
 Cost: the per-step geometry and books run in numba kernels (:mod:`fncf_exu.rotor.two_way_kernels`), pymunk is
 read with its batch API into reused buffers, and the proxies are set through the C setters pymunk's properties
-call; the structure is called once to advance and once for the step's impulses.
+call; the structure is called once to advance, once for its boundary state and once for the step's impulses
+(each a compiled call or two: :class:`~fncf_exu.coupling.fncf_structure.FNCFStructure`).
 """
 import math
 import time
@@ -23,7 +24,7 @@ import time
 import numpy as np
 import pymunk
 import pymunk.batch as batch
-from pymunk._chipmunk import lib as _lib
+from pymunk._chipmunk import ffi as _ffi, lib as _lib
 
 from fncf_exu.coupling.contact_mapping import ContactMapper
 from fncf_exu.coupling.energy_audit import EnergyBooks
@@ -47,6 +48,8 @@ OFFSET_FACTOR = 0.75
 MIN_MOBILITY = 1e-12        # 1/kg: a proxy of at most 1e12 kg stands in for an immovable point
 _BODY_FIELDS = (batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
                 | batch.BodyFields.ANGULAR_VELOCITY)
+_SET_FIELDS = (batch.BodyFields.ANGLE | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
+               | batch.BodyFields.ANGULAR_VELOCITY)     # batch packing order: angle, position, velocity, ω
 _ARB_FIELDS = (batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | batch.ArbiterFields.TOTAL_IMPULSE
                | batch.ArbiterFields.CONTACT_COUNT | batch.ArbiterFields.POINT_A_1 | batch.ArbiterFields.POINT_B_1
                | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2)
@@ -150,6 +153,7 @@ class CoupledDrum:
         self._sphere_of = np.empty(64, dtype=np.int64)
         self._states_next = (np.empty((self.n, 2)), np.empty((self.n, 2)), np.empty(self.n))
         self._body_buf, self._arb_buf = batch.Buffer(), batch.Buffer()
+        self._set_data = None                   # the proxies' batch record (see _setter)
         self._ids_n = -1
         self._after_args = None                 # the after-step kernel's fixed arguments
         g2 = float(self.gravity @ self.gravity)
@@ -260,17 +264,29 @@ class CoupledDrum:
         out = self._place_out[:active.size]
         K.place(self._p_body, active, theta, w, cth, sth, q, v, *self._place_args, self._j_last,
                 self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
-        # the setters' own C calls, in their order, without pymunk's Python wrappers
+        # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then angle,
+        # position, velocity and ω in one call of pymunk's batch setter (the same setters in this order) per body
         lib = _lib
-        for cp, o in zip(bodies, out.tolist()):
+        data, floats = self._setter(active.size)
+        floats[:6 * active.size] = out[:, 4:10].ravel()
+        data.floatArray.num = 0
+        for cp, o in zip(bodies, out[:, :4].tolist()):
             lib.cpBodySetMass(cp, o[0])
             lib.cpBodySetMoment(cp, o[1])
             lib.cpBodySetCenterOfGravity(cp, (o[2], o[3]))
-            lib.cpBodySetAngle(cp, o[4])
-            lib.cpBodySetPosition(cp, (o[5], o[6]))
-            lib.cpBodySetVelocity(cp, (o[7], o[8]))
-            lib.cpBodySetAngularVelocity(cp, o[9])
+            lib.pmSpaceBodySetIteratorFuncBatched(cp, data)
         return slots, out[:, 10:15]
+
+    def _setter(self, k):
+        """pymunk's batch record (angle, position, velocity, ω) for k bodies, and a float view of its array."""
+        if self._set_data is None or self._set_data[2] < k:
+            n = max(2 * k, 16)
+            arr, values = _ffi.new("pmFloatArray *"), _ffi.new("cpFloat[]", 6 * n)
+            arr.num, arr.max, arr.arr = 0, 6 * n, values
+            data = _ffi.new("pmBatchedData *")
+            data.fields, data.floatArray, data.intArray = _SET_FIELDS.value, arr, _ffi.NULL
+            self._set_data = ((data, arr, values), np.frombuffer(_ffi.buffer(values), dtype=float), n)
+        return self._set_data[0][0], self._set_data[1]
 
     def _replan(self, colour, near):
         """Shape filters and proxy slots after a sphere's colour or near pieces changed: the plan (active spheres,

@@ -9,7 +9,9 @@ It shares SolveDynamic's set-up and compiled loop (:func:`fncf_exu.system.main_s
 ``_compiled_inputs``, ``_compiled_loop``): the same integrator, basis, records and sensors; stepping in pieces
 reproduces one SolveDynamic bitwise (tests/test_fncf_structure.py). ``_compiled_loop`` returns its final
 (problem, q, v, a, acc, lam, i): after an active-set change its arrays are new ones, so a caller that goes on
-stepping needs them.
+stepping needs them. ``SolveSteps(1)`` without basis decisions (a fixed basis) is that loop's kernel call for one
+step with its arguments kept between calls (a co-simulation steps one step at a time: the loop's per-call set-up
+cost more than the step); the impulse's jump is one compiled call (:mod:`fncf_exu.system.step_kernels`).
 """
 import time
 from types import SimpleNamespace
