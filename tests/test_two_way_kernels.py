@@ -110,3 +110,43 @@ def test_arbiter_order_is_numpys_lexsort_ties_included():
             af[::2, 0], af[1::2, 0] = 0.0, -0.0
         ref = np.lexsort(af[:, 3::-1].T) if n else np.zeros(0, dtype=np.int64)
         assert np.array_equal(_lexsort4(af, n), ref)
+
+
+def test_proxy_batch_setter_is_the_single_setters_in_their_order():
+    """A proxy's angle, position, velocity and ω through pymunk's batch setter (one C call) leave the body as the
+    single setters do (after mass, moment and cog; position depends on the angle and cog set before it)."""
+    from types import SimpleNamespace
+
+    import pymunk
+    from pymunk._chipmunk import lib
+
+    from fncf_exu.rotor.two_way import CoupledDrum
+    rng = np.random.default_rng(0)
+    holder = SimpleNamespace(_set_data=None)
+    out = rng.standard_normal((5, 10))
+    out[:, :2] = np.abs(out[:, :2]) + 0.1
+    bodies = []
+    for batch in (False, True):
+        space = pymunk.Space()
+        bs = [pymunk.Body(1.0, 1.0) for _ in range(5)]
+        space.add(*bs)
+        if batch:
+            data, floats = CoupledDrum._setter(holder, 5)
+            floats[:30] = out[:, 4:10].ravel()
+            data.floatArray.num = 0
+        for b, o in zip(bs, out.tolist()):
+            cp = b._body
+            lib.cpBodySetMass(cp, o[0])
+            lib.cpBodySetMoment(cp, o[1])
+            lib.cpBodySetCenterOfGravity(cp, (o[2], o[3]))
+            if batch:
+                lib.pmSpaceBodySetIteratorFuncBatched(cp, data)
+            else:
+                lib.cpBodySetAngle(cp, o[4])
+                lib.cpBodySetPosition(cp, (o[5], o[6]))
+                lib.cpBodySetVelocity(cp, (o[7], o[8]))
+                lib.cpBodySetAngularVelocity(cp, o[9])
+        bodies.append([(b.angle, *b.position, *b.velocity, b.angular_velocity, *b.local_to_world((0.3, -0.7)),
+                        *b.velocity_at_local_point((0.2, 0.5))) for b in bs])
+    assert bodies[0] == bodies[1]
+    assert bodies[0][0][0] == out[0, 4] and np.allclose(bodies[0][0][1:3], out[0, 5:7], rtol=1e-12, atol=1e-15)
