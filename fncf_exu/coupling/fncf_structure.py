@@ -116,6 +116,8 @@ class FNCFStructure(ModalBoundary):
         self._plan = None
         self._drive_at = (-1, 0.0, 0.0)
         self._modal_layout = None
+        self._q_at = None
+        self._node_views = {}
         self._wakes = hasattr(self.solver.basis, "threshold_abs")   # a variable basis: impulses may wake modes
 
     # ------------------------------------------------------------------ books
@@ -151,7 +153,21 @@ class FNCFStructure(ModalBoundary):
 
     @property
     def q(self):
-        return self._modal(self.solver.q, self.q_static)
+        return self._q_now().copy()
+
+    def _q_now(self):
+        """q over all modes, kept while the step and the active set are (a jump changes q̇ only)."""
+        now = self._q_at
+        if now is None or now[0] != self.solver.i or now[1] is not self.solver.problem:
+            now = self._q_at = (self.solver.i, self.solver.problem, self._modal(self.solver.q, self.q_static))
+        return now[2]
+
+    def node_deflection(self, node, q=None):
+        """Body-frame deflection (2,) of a node (ModalBoundary's product, its mode-shape view kept per node)."""
+        view = self._node_views.get(node)
+        if view is None:
+            view = self._node_views[node] = self.modes3[:, node, :].T
+        return view @ (self._q_now() if q is None else q)
 
     @property
     def v(self):
@@ -182,6 +198,7 @@ class FNCFStructure(ModalBoundary):
         q, v = np.empty(self.m), np.empty(self.m)
         SK.modal_state(self.solver.q, self.solver.v, lay[1], lay[2], self._static,
                        np.ascontiguousarray(self.q_static, dtype=float), q, v)
+        self._q_at = (self.solver.i, p, q.copy())
         now = self._drive_now()
         return now[1], now[2], q, v
 
@@ -277,6 +294,7 @@ class FNCFStructure(ModalBoundary):
         its value at the step's end (second order for smooth loads; a force held over one step acts, in effect, as
         half in this step and half in the next)."""
         s = self.solver
+        self._q_at = None                   # q_static changes now
         problem, plan = s.problem, self._kernel_arrays()
         row = s.load_row() if plan is not None else None
         if row is not None:                 # one compiled call: the load row and the step's start

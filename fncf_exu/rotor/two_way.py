@@ -180,6 +180,8 @@ class CoupledDrum:
         return self.n_steps * self.dt
 
     def sphere_states(self):
+        if self._states is not None:         # read with the last step's contacts (pymunk's batch)
+            return tuple(x.copy() for x in self._states)
         pos = np.array([tuple(b.position) for b in self.spheres], dtype=float)
         vel = np.array([tuple(b.velocity) for b in self.spheres], dtype=float)
         omega = np.array([b.angular_velocity for b in self.spheres], dtype=float)
