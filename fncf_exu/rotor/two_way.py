@@ -251,11 +251,18 @@ class CoupledDrum:
             q, v = np.ascontiguousarray(s.q, dtype=float), np.ascontiguousarray(s.v, dtype=float)
         cth, sth = math.cos(theta), math.sin(theta)
         near, colour = self._near_new, self._colour_new
-        bad, dirty = K.near_and_colour(pos, vel, dt, cth, sth, q, *self._near_args, self._colour, self._near,
-                                       N_COLOURS, self._p_body, near, colour)
+        plan = self._plan
+        active = plan[0] if plan is not None else self._no_rows
+        out = self._place_out[:active.size]
+        data, floats = self._setter(active.size)
+        # one compiled call while the plan holds: near pieces and colours, then the placement
+        bad, dirty, placed = K.near_and_place(
+            pos, vel, dt, cth, sth, q, v, *self._near_args, self._colour, self._near, N_COLOURS, self._p_body, near,
+            colour, plan is not None, active, theta, w, *self._place_args, self._j_last, self.neighbour_correction,
+            OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY, out, floats)
         if bad >= 0:
             raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
-        if dirty or self._plan is None:
+        if not placed:
             self._replan(colour, near)
         self._colour, self._colour_new = colour, self._colour
         self._near, self._near_new = near, self._near
@@ -263,14 +270,15 @@ class CoupledDrum:
         self.proxy_steps += active.size
         if not active.size:
             return self._no_rows, self._no_placed
-        out = self._place_out[:active.size]
-        K.place(self._p_body, active, theta, w, cth, sth, q, v, *self._place_args, self._j_last,
-                self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
+        if not placed:
+            out = self._place_out[:active.size]
+            K.place(self._p_body, active, theta, w, cth, sth, q, v, *self._place_args, self._j_last,
+                    self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
+            data, floats = self._setter(active.size)
+            K.batch_records(out, floats)
         # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then angle,
         # position, velocity and ω in one call of pymunk's batch setter (the same setters in this order) per body
         lib = _lib
-        data, floats = self._setter(active.size)
-        floats[:6 * active.size] = out[:, 4:10].ravel()
         data.floatArray.num = 0
         for cp, o in zip(bodies, out[:, :4].tolist()):
             lib.cpBodySetMass(cp, o[0])

@@ -499,3 +499,30 @@ def after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel
         moment, sx, sy, cross = couple(points[:n_rot], impulses[:n_rot], cth, sth, a, e, e2, midpoints,
                                        n_candidates, edge_i, edge_j, modes_n, low, modal)
     return n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross
+
+
+@njit(cache=True)
+def near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius, prev_colour,
+                   prev_near, n_colours, p_body, near, colour, have_plan, active, theta, w, modes_n, low_idx, edge_i,
+                   edge_j, a, e, e2, midpoints, n_candidates, j_last, correction, offset_factor, lever, gx, gy,
+                   min_mobility, out, floats):
+    """:func:`near_and_colour`, then, where the spheres' colours and near pieces did not change (the plan's
+    ``active`` holds), :func:`place` and the batch setter's records (angle, origin, velocity, ω) into ``floats``.
+    Returns (bad, dirty, placed)."""
+    bad, dirty = near_and_colour(pos, vel, dt, cth, sth, q, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius,
+                                 prev_colour, prev_near, n_colours, p_body, near, colour)
+    if bad >= 0 or dirty or not have_plan:
+        return bad, dirty, False
+    if active.size:
+        place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
+              n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out)
+        batch_records(out, floats)
+    return bad, dirty, True
+
+
+@njit(cache=True)
+def batch_records(out, floats):
+    """pymunk's batch setter records (angle, origin x, y, velocity x, y, ω) of placed proxies (out[:, 4:10])."""
+    for r in range(out.shape[0]):
+        for c in range(6):
+            floats[6 * r + c] = out[r, 4 + c]
