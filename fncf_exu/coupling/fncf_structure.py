@@ -117,6 +117,7 @@ class FNCFStructure(ModalBoundary):
         self._drive_at = (-1, 0.0, 0.0)
         self._modal_layout = None
         self._q_at = None
+        self._state_at = None                      # (step, set, q, v) after a step, until a jump changes v
         self._node_views = {}
         self._wakes = hasattr(self.solver.basis, "threshold_abs")   # a variable basis: impulses may wake modes
 
@@ -191,13 +192,18 @@ class FNCFStructure(ModalBoundary):
         """(θ, θ̇, q, v) now: what a coupling places its contact points with (q, v over all modes, as the
         properties; the unresolved modes quasi-static)."""
         p = self.solver.problem
-        lay = self._modal_layout
-        if lay is None or lay[0] is not p:
-            c = np.ascontiguousarray
-            lay = self._modal_layout = (p, c(p.active_modes, dtype=np.int64), c(p.lay.delta, dtype=np.int64))
-        q, v = np.empty(self.m), np.empty(self.m)
-        SK.modal_state(self.solver.q, self.solver.v, lay[1], lay[2], self._static,
-                       np.ascontiguousarray(self.q_static, dtype=float), q, v)
+        now = self._state_at
+        if now is not None and now[0] == self.solver.i and now[1] is p:      # the step's books wrote it
+            q, v = now[2], now[3]
+            self._state_at = None
+        else:
+            lay = self._modal_layout
+            if lay is None or lay[0] is not p:
+                c = np.ascontiguousarray
+                lay = self._modal_layout = (p, c(p.active_modes, dtype=np.int64), c(p.lay.delta, dtype=np.int64))
+            q, v = np.empty(self.m), np.empty(self.m)
+            SK.modal_state(self.solver.q, self.solver.v, lay[1], lay[2], self._static,
+                           np.ascontiguousarray(self.q_static, dtype=float), q, v)
         self._q_at = (self.solver.i, p, q.copy())
         now = self._drive_now()
         return now[1], now[2], q, v
@@ -283,7 +289,8 @@ class FNCFStructure(ModalBoundary):
                 load_idx = self.load.kernel_indices(self.mbs)
                 buffers = (np.empty(self.load.n_values), np.empty(p.nq), np.empty(p.nq))
                 hit = SimpleNamespace(buffers=buffers, damping=damping, books=(
-                    self.dt, *drive, *damping, *load_idx, self._Q, self._Q_prev, self.received_impulse),
+                    self.dt, *drive, *damping, *load_idx, self._Q, self._Q_prev, self.received_impulse,
+                    c(p.active_modes, dtype=np.int64), c(p.lay.delta, dtype=np.int64), self._static),
                     jump=(*load_idx, *drive))
             self._kernel_cache[p.key] = hit
         self._plan = (p, hit)
@@ -294,7 +301,7 @@ class FNCFStructure(ModalBoundary):
         its value at the step's end (second order for smooth loads; a force held over one step acts, in effect, as
         half in this step and half in the next)."""
         s = self.solver
-        self._q_at = None                   # q_static changes now
+        self._q_at = self._state_at = None  # q_static changes now
         problem, plan = s.problem, self._kernel_arrays()
         row = s.load_row() if plan is not None else None
         if row is not None:                 # one compiled call: the load row and the step's start
@@ -319,8 +326,11 @@ class FNCFStructure(ModalBoundary):
         s.SolveSteps(1)
         if plan is not None and s.problem is problem:        # one compiled call for the step's books
             F, F1 = s.jump_functions()
-            SK.structure_step_books(self._books, q0, v0, s.q, s.v, s.lam, F, F1, values, *plan.books)
+            q_all, v_all = np.empty(self.m), np.empty(self.m)
+            SK.structure_step_books(self._books, q0, v0, s.q, s.v, s.lam, F, F1, values, *plan.books, self.q_static,
+                                    q_all, v_all)
             self._damping_before = plan.damping
+            self._state_at = (s.i, s.problem, q_all, v_all)      # for boundary_state, until a jump
         else:
             self._advance_books(q0, v0, values)
         self.held = np.zeros(self.m)
@@ -353,6 +363,7 @@ class FNCFStructure(ModalBoundary):
         over the next step on the others; ``moment`` (world, about the pin) is reacted by the drive at once."""
         modal = np.ascontiguousarray(modal, dtype=float)
         moment = float(moment)
+        self._state_at = None               # q̇ changes
         s = self.solver
         plan = self._kernel_arrays()
         if modal.shape != (self.m,) or plan is None or self._wakes:     # (a variable basis may wake modes first)

@@ -184,10 +184,12 @@ def coo_quadratic(rows, cols, d, v):
 
 @njit(cache=True)
 def structure_step_books(books, q0, v0, q1, v1, lam, F, F1, values, h, pj, live, pt, sign, coef, fn, drive_pos,
-                         d_rows, d_cols, d_vals, t_idx, rho_idx, delta_idx, unit_torque, Q, Q_prev, received):
+                         d_rows, d_cols, d_vals, t_idx, rho_idx, delta_idx, unit_torque, Q, Q_prev, received, active,
+                         modal_pos, static, q_static, q_out, v_out):
     """FNCFStructure's books over a step (q0, v0) → (q1, v1) of one active set, full numbering: the drive power
     λ c_t and torque at the end (trapezoid with the start's, books[POWER, TORQUE]), damping h v̄ᵀDv̄, and the
-    external load's work by the trapezoid of its generalized loads at both ends (Q_prev ← Q), its impulse h Q."""
+    external load's work by the trapezoid of its generalized loads at both ends (Q_prev ← Q), its impulse h Q;
+    then the modal state at the end into q_out, v_out (:func:`modal_state`)."""
     rate, lever = drive_factor(q1, F, F1, pj, live, pt, sign, coef, fn)
     lm = lam[drive_pos] if drive_pos >= 0 else 0.0
     p1, tau1 = lm * rate, -lm * lever
@@ -200,6 +202,7 @@ def structure_step_books(books, q0, v0, q1, v1, lam, F, F1, values, h, pj, live,
     Q_prev[:] = Q
     for k in range(Q.size):
         received[k] += h * Q[k]
+    modal_state(q1, v1, active, modal_pos, static, q_static, q_out, v_out)
 
 
 @njit(cache=True)
