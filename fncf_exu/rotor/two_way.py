@@ -55,6 +55,34 @@ _ARB_FIELDS = (batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | b
                | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2)
 
 
+class _BatchReader:
+    """pymunk.batch.get_space_bodies and get_space_arbiters (bodies: id; position, velocity, ω; arbiters: ids,
+    impulse, contact points) without their per-call cffi set-up: the same C iterators, one pmBatchedData each."""
+
+    def __init__(self, space):
+        self.space = space._space
+        self.bodies, self.arbiters = batch.Buffer(), batch.Buffer()
+        self.data = []
+        for buf, fields in ((self.bodies, _BODY_FIELDS), (self.arbiters, _ARB_FIELDS)):
+            data = _ffi.new("pmBatchedData *")
+            data.fields, data.floatArray, data.intArray = fields.value, buf._float_arr, buf._int_arr
+            self.data.append(data)
+        self.body_fn = _ffi.addressof(_lib, "pmSpaceBodyGetIteratorFuncBatched")
+        self.arbiter_fn = _ffi.addressof(_lib, "pmSpaceArbiterIteratorFuncBatched")
+
+    def read(self):
+        """(ids, bodies (n, 5), arbiter ints (k, 3), arbiter floats (k, 10)): views of the buffers, valid until
+        the next read."""
+        b, a = self.bodies, self.arbiters
+        b._float_arr.num = b._int_arr.num = a._float_arr.num = a._int_arr.num = 0
+        _lib.cpSpaceEachBody(self.space, self.body_fn, self.data[0])
+        _lib.cpSpaceEachCachedArbiter(self.space, self.arbiter_fn, self.data[1])
+        ids = np.frombuffer(b.int_buf(), dtype=np.int64)
+        return (ids, np.frombuffer(b.float_buf(), dtype=float).reshape(ids.size, 5),
+                np.frombuffer(a.int_buf(), dtype=np.int64).reshape(-1, 3),
+                np.frombuffer(a.float_buf(), dtype=float).reshape(-1, 10))
+
+
 def _rot(a):
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
@@ -152,7 +180,7 @@ class CoupledDrum:
         self._points, self._impulses = np.empty((64, 2)), np.empty((64, 2))
         self._sphere_of = np.empty(64, dtype=np.int64)
         self._states_next = (np.empty((self.n, 2)), np.empty((self.n, 2)), np.empty(self.n))
-        self._body_buf, self._arb_buf = batch.Buffer(), batch.Buffer()
+        self._reader = _BatchReader(space)
         self._set_data = None                   # the proxies' batch record (see _setter)
         self._ids_n = -1
         self._after_args = None                 # the after-step kernel's fixed arguments
@@ -386,19 +414,11 @@ class CoupledDrum:
         self.n_steps += 1
         # the step's contacts and velocities, in one call each
         self._refresh_rows()
-        bodies, arb = self._body_buf, self._arb_buf
-        bodies.clear()
-        arb.clear()
-        batch.get_space_bodies(self.space, _BODY_FIELDS, bodies)
-        ids = np.frombuffer(bodies.int_buf(), dtype=np.int64)
+        ids, fb, ai, af = self._reader.read()
         if not K.same(ids, self._ids):
             self._ids = None
             self._refresh_rows()
         rows = self._proxy_row[slots]
-        fb = np.frombuffer(bodies.float_buf(), dtype=float).reshape(ids.size, 5)
-        batch.get_space_arbiters(self.space, _ARB_FIELDS, arb)
-        ai = np.frombuffer(arb.int_buf(), dtype=np.int64).reshape(-1, 3)
-        af = np.frombuffer(arb.float_buf(), dtype=float).reshape(-1, 10)
         n_arb = ai.shape[0]
         if self._points.shape[0] < n_arb:
             self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
