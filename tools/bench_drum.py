@@ -33,7 +33,9 @@ def main(argv=None):
     load = [os.getloadavg()[0]]            # a shared machine: the 1-minute load average before and after
     for r in range(args.repeats):
         dem = DrumDEM(DrumSettings(), contacts="none")
+        cpu = time.process_time()
         pymunk_only = dem.run_dem_only(args.t_end)
+        pymunk_cpu = time.process_time() - cpu
         with tempfile.TemporaryDirectory() as tmp:
             start = time.perf_counter()
             basis = "variable" if args.coupling == "one-way" else "fixed"
@@ -45,6 +47,8 @@ def main(argv=None):
                      "dem_s": summary["dem_wall_time_s"], "coupling_s": summary["coupling_wall_time_s"],
                      "structure_s": summary["structure_wall_time_s"], "command_s": command,
                      "ratio": summary["wall_time_s"] / pymunk_only, "mean_active_modes": summary["mean_active_modes"],
+                     **({"pymunk_only_cpu_s": pymunk_cpu, "coupled_loop_cpu_s": summary["loop_cpu_time_s"],
+                         "cpu_ratio": summary["loop_cpu_time_s"] / pymunk_cpu} if "loop_cpu_time_s" in summary else {}),
                      **{f"{k}_s": v for k, v in summary.get("coupling_split_s", {}).items()}})
         print(json.dumps(rows[-1]), file=sys.stderr)
     load.append(os.getloadavg()[0])
@@ -60,7 +64,11 @@ def main(argv=None):
             f"{median['pymunk_only_s'] * per_step:.0f} µs, DEM {median['dem_s'] * per_step:.0f}, coupling "
             f"{median['coupling_s'] * per_step:.0f}, structure {median['structure_s'] * per_step:.0f}, the rest of the "
             f"loop {(median['coupled_loop_s'] - median['dem_s'] - median['coupling_s'] - median['structure_s']) * per_step:.0f}"
-            f" µs. Load average {load[0]:.1f} → {load[1]:.1f} (2 cores, shared).\n")
+            f" µs. Load average {load[0]:.1f} → {load[1]:.1f} (2 cores, shared)."
+            + (f" CPU time (process_time, the other helpers' load left out): pymunk alone "
+               f"{median['pymunk_only_cpu_s']:.2f} s, coupled loop {median['coupled_loop_cpu_s']:.2f} s, ratio "
+               f"**{median['cpu_ratio']:.2f}×** (all: {', '.join(format(r['cpu_ratio'], '.2f') for r in rows)})."
+               if "cpu_ratio" in median else "") + "\n")
     (out / ("drum_cost.md" if args.coupling == "one-way" else "drum_cost_two_way.md")).write_text(text)
     print(text)
     return median, rows

@@ -107,6 +107,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
                        books_every=max(every, BOOKS_EVERY))
     setup = time.perf_counter() - start
     start = time.perf_counter()                   # wall_time_s: the loop (as pymunk alone's in tools/bench_drum.py)
+    cpu_start = time.process_time()               # and its CPU time (a shared machine's other load left out)
     rec = {"t": [], "probe_deflection": [], "delta": [], "force": [], "peak_force": [], "drive_torque": [],
            "support": [], "n_active": []}
     frames = []
@@ -143,6 +144,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
 
     drum.run(options.t_end, every=1, callback=on_step)
     wall = time.perf_counter() - start
+    cpu = time.process_time() - cpu_start
     arrays = {k: np.array(v) for k, v in rec.items()}
     arrays["positions_end"] = drum.sphere_states()[0]
     arrays["frame_t"] = np.array([f["t"] for f in frames])
@@ -165,7 +167,7 @@ def run_drum_two_way(options, out_dir=None, progress=None):
         "mean_drive_torque_nm": float(np.mean(arrays["drive_torque"][arrays["t"] > 0.3])) if np.any(arrays["t"] > 0.3)
         else None,
         "support_over_weight_settling": float(-np.mean(arrays["force"][settle, 1]) / weight) if np.any(settle) else None,
-        "energy_audit": audit, "wall_time_s": wall, "setup_time_s": setup,
+        "energy_audit": audit, "wall_time_s": wall, "loop_cpu_time_s": cpu, "setup_time_s": setup,
         "dem_wall_time_s": drum.wall_time["dem"], "coupling_wall_time_s": drum.wall_time["coupling"],
         "structure_wall_time_s": drum.wall_time["structure"], "proxy_bodies": len(drum.proxies),
         "coupling_split_s": {k: drum.wall_time[k] for k in ("proxies", "contacts", "books")},
