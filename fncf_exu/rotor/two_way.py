@@ -415,10 +415,6 @@ class CoupledDrum:
         # the step's contacts and velocities, in one call each
         self._refresh_rows()
         ids, fb, ai, af = self._reader.read()
-        if not K.same(ids, self._ids):
-            self._ids = None
-            self._refresh_rows()
-        rows = self._proxy_row[slots]
         n_arb = ai.shape[0]
         if self._points.shape[0] < n_arb:
             self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
@@ -426,16 +422,22 @@ class CoupledDrum:
         load = self.coupling != "rigid"
         if load and s.modes3 is not self._modes_src:
             self._geometry_arrays()
-        if self._after_args is None:
-            self._after_args = (self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
-                                float(self.gravity[0]), float(self.gravity[1]), dt, PREDICTOR_GAIN, *self._edge,
-                                self.mapper.i, self.mapper.j, self._modes_n, self._low)
         theta = s.theta() if self.coupling == "two-way" else s.theta(self.t) if load else 0.0
         modal = np.empty(self._low.size)
         points, impulses = self._points, self._impulses
-        n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
-            ids, fb, ai, af, vel, omega, rows, placed, *self._states_next, points, impulses, self._sphere_of,
-            self._j_last, modal, math.cos(theta), math.sin(theta), load, *self._after_args)
+        while True:                         # (twice where pymunk's body order changed: rows refreshed)
+            if self._after_args is None:
+                self._after_args = (self._ids, self._ids_sorted, self._ids_order, self._sphere_row,
+                                    self._rotor_row, float(self.gravity[0]), float(self.gravity[1]), dt,
+                                    PREDICTOR_GAIN, *self._edge, self.mapper.i, self.mapper.j, self._modes_n,
+                                    self._low)
+            n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
+                ids, fb, ai, af, vel, omega, self._proxy_row[slots], placed, *self._states_next, points, impulses,
+                self._sphere_of, self._j_last, modal, math.cos(theta), math.sin(theta), load, *self._after_args)
+            if n_rot >= 0:
+                break
+            self._ids = None
+            self._refresh_rows()
         self.dem_dissipation += dissipation
         t_impulse = 0.0
         self.last_structure_impulse = np.zeros(2)

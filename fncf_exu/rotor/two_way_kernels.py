@@ -485,11 +485,14 @@ def sphere_energy(pos, vel, omega, mass, moment, gx, gy):
 
 @njit(cache=True)
 def after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel, new_omega, points, impulses,
-               sphere_of, j_last, modal, cth, sth, load, rows_sorted, order, sphere_row, rotor_row, gx, gy, dt, gain,
-               a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low):
+               sphere_of, j_last, modal, cth, sth, load, expected_ids, rows_sorted, order, sphere_row, rotor_row, gx,
+               gy, dt, gain, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low):
     """One call after pymunk's step: :func:`contacts`, :func:`predict` and, if ``load``, :func:`couple` at the
     rotor angle (cth, sth). Returns (number of rotor contacts, DEM dissipation, rigid rotor work, rotor impulses'
-    sum x, y, largest norm, their moment about the pin, the structure's received impulse x, y, cross-term energy)."""
+    sum x, y, largest norm, their moment about the pin, the structure's received impulse x, y, cross-term energy);
+    number −1, nothing done, when the bodies' ids are not ``expected_ids`` (the rows must be refreshed)."""
+    if not same(ids, expected_ids):
+        return -1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     n_rot, dissipation, rotor_work, jsx, jsy, jmax = contacts(
         ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy, dt, placed_row, placed, rotor_row,
         new_pos, new_vel, new_omega, points, impulses, sphere_of)
