@@ -1671,3 +1671,61 @@ def warm_up():
                 np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:11], active_functions(np.ones(1)),
                 work_arrays(1, 0, 0))
     constraint_max(np.zeros(1), np.ones(1), P, 0)
+
+
+# ---- one step of integrate with its arguments held natively (system/stepper.py's one-step path) ------------------
+# A co-simulation steps one step per call: unboxing integrate's ~80 argument arrays costs more than the step. A
+# StructRef holds them (built once per active set and iteration matrix); integrate_held unboxes one object. Here,
+# next to integrate: numba's cache of a kernel does not notice changes in another module's kernels it calls.
+from numba.core import types as _types  # noqa: E402
+from numba.core.extending import overload as _overload  # noqa: E402
+from numba.experimental import structref as _structref  # noqa: E402
+
+_HELD_FIELDS = ("P", "F_table", "t_table", "Jinv", "group", "px", "py", "ints", "floats", "selection", "basis",
+                "bound", "rec", "projection")
+
+
+@_structref.register
+class HeldArgumentsType(_types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, _types.unliteral(typ)) for name, typ in fields)
+
+
+class HeldArguments(_structref.StructRefProxy):
+    """integrate's arguments but the state and the steps (the arrays are shared, not copied)."""
+
+
+_structref.define_boxing(HeldArgumentsType, HeldArguments)
+
+
+def _new_held(P, F_table, t_table, Jinv, group, px, py, ints, floats, selection, basis, bound, rec, projection):
+    raise NotImplementedError
+
+
+@_overload(_new_held)
+def _new_held_impl(P, F_table, t_table, Jinv, group, px, py, ints, floats, selection, basis, bound, rec, projection):
+    held_type = HeldArgumentsType(fields=list(zip(_HELD_FIELDS, (P, F_table, t_table, Jinv, group, px, py, ints,
+                                                                 floats, selection, basis, bound, rec, projection))))
+
+    def impl(P, F_table, t_table, Jinv, group, px, py, ints, floats, selection, basis, bound, rec, projection):
+        st = _structref.new(held_type)
+        st.P, st.F_table, st.t_table, st.Jinv, st.group, st.px, st.py = P, F_table, t_table, Jinv, group, px, py
+        st.ints, st.floats, st.selection, st.basis, st.bound, st.rec = ints, floats, selection, basis, bound, rec
+        st.projection = projection
+        return st
+    return impl
+
+
+@njit(cache=True)
+def held_arguments(P, F_table, t_table, Jinv, group, px, py, ints, floats, selection, basis, bound, rec, projection):
+    """The HeldArguments of :func:`integrate_held`."""
+    return _new_held(P, F_table, t_table, Jinv, group, px, py, ints, floats, selection, basis, bound, rec,
+                     projection)
+
+
+@njit(cache=True)
+def integrate_held(held, q, v, a, acc, lam, i0, i1):
+    """:func:`integrate` (steps i0..i1-1) with the arguments of ``held``."""
+    return integrate(q, v, a, acc, lam, held.P, held.F_table, held.t_table, held.Jinv, held.group, held.px, held.py,
+                     held.ints, held.floats, held.selection, held.basis, held.bound, held.rec, i0, i1,
+                     held.projection)

@@ -216,15 +216,22 @@ class DynamicSolver:
                     or args[3] != fresh):
                 args = self._step_args = self._make_step_args(problem, Jinv, frame0, fresh)
             _, _, _, _, P, group, px, py, ints, floats, basis, bound, rec, dropped, projection = args
-            # the projection's columns are cached per set: their tuple is rebuilt only when the cache's entry is
+            # the projection's columns are cached per set: their tuple, and the kernel's arguments held natively
+            # with it (one object to unbox per call, not ~80 arrays), are rebuilt only when the cache's entry is
             if projection is None or solver.cache.get((problem.key, "projection-columns")) is not projection[0]:
-                projection = (None, ms._projection_data(solver, problem, times[i], self._q, tables))
+                projection = (None, ms._projection_data(solver, problem, times[i], self._q, tables), None)
                 if problem._rot[0] >= 0 and projection[1][-2][0]:
-                    projection = (solver.cache.get((problem.key, "projection-columns")), projection[1])
+                    held = kernels.held_arguments(P, tables.values, times, Jinv, group, px, py, ints, floats,
+                                                  self._selection, basis, bound, rec, projection[1])
+                    projection = (solver.cache.get((problem.key, "projection-columns")), projection[1], held)
                     self._step_args = args[:-1] + (projection,)
-            status, i_ret, iterations, norms, self._selection[3] = kernels.integrate(
-                self._q, self._v, self._a, self._acc, self._lam, P, tables.values, times, Jinv, group, px, py, ints,
-                floats, self._selection, basis, bound, rec, i, i + 1, projection[1])
+            if projection[2] is not None:
+                status, i_ret, iterations, norms, self._selection[3] = kernels.integrate_held(
+                    projection[2], self._q, self._v, self._a, self._acc, self._lam, i, i + 1)
+            else:
+                status, i_ret, iterations, norms, self._selection[3] = kernels.integrate(
+                    self._q, self._v, self._a, self._acc, self._lam, P, tables.values, times, Jinv, group, px, py,
+                    ints, floats, self._selection, basis, bound, rec, i, i + 1, projection[1])
             if dropped:
                 ms._store_records(result, problem, rec, i, i_ret)
             solver.stats.newton_iterations += iterations
