@@ -172,7 +172,8 @@ def test_one_step_path_reproduces_solve_dynamic_bitwise(rotor10):
         while solver.i < 300:
             solver.SolveSteps(min(piece, 300 - solver.i))
         res = solver.FinalizeSolver()
-        assert (solver._step_args is not None) == (piece == 1)          # the path under test ran
+        assert (solver._step_args is not None) == (piece == 1)          # the path under test ran,
+        assert piece != 1 or solver._step_args[-1][2] is not None       # with the kernel's arguments held
         assert np.array_equal(res.delta, ref.delta) and np.array_equal(res.rec_lam, ref.rec_lam)
         assert np.array_equal(mbs2.GetSensorStoredData(0), mbs.GetSensorStoredData(0))
         assert res.info["newton_iterations"] == ref.info["newton_iterations"]
