@@ -251,7 +251,12 @@ class CoupledDrum:
         s, mp = self.structure, self.mapper
         self._after_args = None
         self._modes_src = s.modes3
-        self._modes_n = np.ascontiguousarray(np.transpose(s.modes3, (1, 0, 2)))      # (nodes, m, 2)
+        # the boundary nodes' mode shapes only, (boundary nodes, m, 2), and the edges' ends renumbered into them:
+        # the kernels read these every step (a sixth of all nodes' shapes: they stay in cache)
+        nodes, ends = np.unique(np.concatenate([mp.i, mp.j]), return_inverse=True)
+        self._modes_n = np.ascontiguousarray(np.transpose(s.modes3[:, nodes, :], (1, 0, 2)))
+        self._edge_ends = (np.ascontiguousarray(ends[:mp.i.size], dtype=np.int64),
+                           np.ascontiguousarray(ends[mp.i.size:], dtype=np.int64))
         self._low = np.ascontiguousarray(s.low, dtype=np.bool_)
         self._low_idx = np.flatnonzero(self._low)
         self._phi_max = np.max(np.linalg.norm(s.modes3, axis=2), axis=1)
@@ -263,7 +268,7 @@ class CoupledDrum:
         # the kernels' fixed arguments
         self._near_args = (self._phi_max, float(g.hub_radius), *self._frames, 0.5 * (pc.s0 + g.paddle_radius),
                            0.5 * (g.paddle_radius - pc.s0), float(pc.hw), float(self.settings.sphere_radius))
-        self._place_args = (self._modes_n, self._low_idx, mp.i, mp.j, *self._edge)
+        self._place_args = (self._modes_n, self._low_idx, *self._edge_ends, *self._edge)
         self._g = (float(self.gravity[0]), float(self.gravity[1]))
 
     def _place_proxies(self, pos, vel):
@@ -429,7 +434,7 @@ class CoupledDrum:
             if self._after_args is None:
                 self._after_args = (self._ids, self._ids_sorted, self._ids_order, self._sphere_row,
                                     self._rotor_row, float(self.gravity[0]), float(self.gravity[1]), dt,
-                                    PREDICTOR_GAIN, *self._edge, self.mapper.i, self.mapper.j, self._modes_n,
+                                    PREDICTOR_GAIN, *self._edge, *self._edge_ends, self._modes_n,
                                     self._low)
             n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
                 ids, fb, ai, af, vel, omega, self._proxy_row[slots], placed, *self._states_next, points, impulses,
