@@ -120,6 +120,29 @@ class FNCFStructure(ModalBoundary):
         self._state_at = None                      # (step, set, q, v) after a step, until a jump changes v
         self._node_views = {}
         self._wakes = hasattr(self.solver.basis, "threshold_abs")   # a variable basis: impulses may wake modes
+        self._warm_up()
+
+    def _warm_up(self):
+        """Load a step's and a jump's compiled calls (numba's cache) outside any timed loop: each on copies (the
+        jump with a non-finite impulse, which it refuses before anything), nothing of the state changes."""
+        s, plan = self.solver, self._kernel_arrays()
+        row = s.load_row() if plan is not None else None
+        if row is None or self._wakes:
+            return
+        s.problem.kernel_data()                 # (cached on the set: the first step's arguments)
+        copies = lambda xs: tuple(x.copy() if isinstance(x, np.ndarray) else x for x in xs)   # noqa: E731
+        values, q0, v0 = copies(plan.buffers)
+        SK.structure_load_row(self.held.copy(), _NONE, 0.0, self._static, self._omega2_static, self._loaded_modes,
+                              np.empty(self._static.size), values, self.load._values.copy(), row.copy(),
+                              self.load.columns, s.q, s.v, q0, v0)
+        F, F1 = s.jump_functions()
+        SK.structure_step_books(self._books.copy(), q0, v0, s.q, s.v, s.lam, F, F1, values, *copies(plan.books),
+                                self.q_static.copy(), np.empty(self.m), np.empty(self.m))
+        n = s.problem.nq + s.problem.nc
+        SK.structure_jump(self._books.copy(), self.held.copy(), self.received_impulse.copy(), np.full(self.m, np.nan),
+                          self._low_c, 0.0, self.dt, s.q, s.v, s.a, s.acc, s.lam, F, F1, *s.jump_arrays(),
+                          np.zeros((0, 0)), 0.0, False, np.zeros((0, 0)), 0.0, False, True, s.jump_c_acc,
+                          np.empty((n, n)), np.empty(s.problem.nc), *plan.jump)
 
     # ------------------------------------------------------------------ books
 

@@ -193,6 +193,37 @@ class CoupledDrum:
         self.last = {}
         self._ids = None
         self._record()
+        self._warm_up()
+
+    def _warm_up(self):
+        """Load the step's compiled calls (numba's cache) outside any timed loop, on copies: the near test with no
+        plan (it stops before placing), the after-step kernel with other body ids (it stops before anything)."""
+        m, n = self._low.size, self.n
+        q = np.zeros(m)
+        near, colour = self._near_new.copy(), self._colour_new.copy()
+        K.near_and_place(np.zeros((n, 2)), np.zeros((n, 2)), self.dt, 1.0, 0.0, q, q, *self._near_args,
+                         self._colour.copy(), self._near.copy(), N_COLOURS, self._p_body.copy(), near, colour, False,
+                         self._no_rows, 0.0, 0.0, *self._place_args, self._j_last.copy(), self.neighbour_correction,
+                         OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY, self._place_out[:0], self._setter(1)[1])
+        K.place(self._p_body.copy(), self._no_rows, 0.0, 0.0, 1.0, 0.0, q, q, *self._place_args, self._j_last.copy(),
+                self.neighbour_correction, OFFSET_FACTOR, LEVER, self.dt, *self._g, MIN_MOBILITY, self._place_out[:0])
+        K.batch_records(self._place_out[:0], self._setter(1)[1])
+        self._refresh_rows()
+        args = self._after_arguments()
+        for placed in (self._no_placed, self._place_out[:2, 10:15]):     # none placed, and a slice of the placed
+            K.after_step(np.zeros(self._ids.size + 1, dtype=np.int64), np.zeros((0, 5)), np.zeros((0, 3), np.int64),
+                         np.zeros((0, 10)), np.zeros((n, 2)), np.zeros(n), self._no_rows, placed,
+                         *(x.copy() for x in self._states_next), self._points.copy(), self._impulses.copy(),
+                         self._sphere_of.copy(), self._j_last.copy(), np.empty(m), 1.0, 0.0,
+                         self.coupling != "rigid", *args)
+
+    def _after_arguments(self):
+        """The after-step kernel's fixed arguments (body rows, gravity, the boundary and its mode shapes)."""
+        if self._after_args is None:
+            self._after_args = (self._ids, self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
+                                float(self.gravity[0]), float(self.gravity[1]), self.dt, PREDICTOR_GAIN,
+                                *self._edge, *self._edge_ends, self._modes_n, self._low)
+        return self._after_args
 
     def _shapes(self, body):
         shapes = _rotor_shapes(body, self.geometry, self.settings)
@@ -431,14 +462,10 @@ class CoupledDrum:
         modal = np.empty(self._low.size)
         points, impulses = self._points, self._impulses
         while True:                         # (twice where pymunk's body order changed: rows refreshed)
-            if self._after_args is None:
-                self._after_args = (self._ids, self._ids_sorted, self._ids_order, self._sphere_row,
-                                    self._rotor_row, float(self.gravity[0]), float(self.gravity[1]), dt,
-                                    PREDICTOR_GAIN, *self._edge, *self._edge_ends, self._modes_n,
-                                    self._low)
             n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
                 ids, fb, ai, af, vel, omega, self._proxy_row[slots], placed, *self._states_next, points, impulses,
-                self._sphere_of, self._j_last, modal, math.cos(theta), math.sin(theta), load, *self._after_args)
+                self._sphere_of, self._j_last, modal, math.cos(theta), math.sin(theta), load,
+                *self._after_arguments())
             if n_rot >= 0:
                 break
             self._ids = None

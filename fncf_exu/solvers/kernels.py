@@ -1729,3 +1729,25 @@ def integrate_held(held, q, v, a, acc, lam, i0, i1):
     return integrate(q, v, a, acc, lam, held.P, held.F_table, held.t_table, held.Jinv, held.group, held.px, held.py,
                      held.ints, held.floats, held.selection, held.basis, held.bound, held.rec, i0, i1,
                      held.projection)
+
+
+def warm_up_held():
+    """:func:`warm_up`'s 1-coordinate spring through held_arguments and integrate_held (load them from the cache
+    outside any timed loop)."""
+    f64, i64 = np.zeros(0), np.zeros(0, dtype=np.int64)
+    one_i, one_f = np.zeros(1, dtype=np.int64), np.ones(1)
+    P = (np.eye(1), one_i, one_i, one_f, i64, i64, f64, i64, i64, i64, f64, i64, i64, f64, i64, i64, f64, i64,
+         i64, i64, f64, np.zeros(2, dtype=np.int64), i64, f64, np.zeros(2, dtype=np.int64), i64, i64, i64)
+    n, m = 2, 1
+    x = [np.zeros(1) for _ in range(4)]
+    ints = np.array([-1, -1, 2, 1, 0], dtype=np.int64)
+    floats = np.array([1e-3, 1.0, 0.25, 1.0, 0.5, 0.0, 1e-10, 1e-15, 0.3, 2000.0, 1e-12, 0.0, 0.5])
+    basis = (np.zeros(m, dtype=np.int64), i64, i64, i64, np.ones(m), np.zeros(m), np.zeros((1, m)), np.zeros((0, 0)))
+    rec = (np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m), dtype=np.bool_), np.zeros(n), np.zeros((n, m)),
+           i64, np.zeros((n, 0)), np.zeros((n, 0)), i64, np.zeros((n, 0)))
+    projection = (np.zeros((1, 0)), np.zeros(1), np.zeros((n, 1)), np.zeros((n, 1)), i64, i64, i64, i64,
+                  np.array([1, 2, 1], dtype=np.int64), split_columns(np.zeros((1, 0)), 1))
+    held = held_arguments(P, np.ones((n, 1)), np.arange(1, n + 1) * 1e-3, np.eye(1), np.zeros(1, dtype=np.int64),
+                          i64, i64, ints, floats, np.array([0.0, 0.0, 0.1, np.inf, 1.0, 1e-8]), basis,
+                          (i64, f64, i64), rec, projection)
+    integrate_held(held, x[0], x[1], x[2], x[3], np.zeros(0), 0, 1)

@@ -46,6 +46,7 @@ class DynamicSolver:
                                                 run.checkpoints)
             self._in_kernel = ms._modal_load_table(run.basis, run.problem, run.tables, int(self._selection[0]),
                                                    run.result.delta.shape[1])
+            _kernels().warm_up_held()      # the one-step path's kernels, loaded outside any timed loop
         else:
             s = run.state
             self._q, self._v, self._a, self._acc, self._lam = (np.array(x, dtype=float)
