@@ -211,7 +211,7 @@ class DynamicSolver:
         tables, times, h, result = run.tables, run.times, self.h, self.result
         fresh_needed = False
         while True:
-            Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], self._q, self._lam, fresh_needed)
+            Jinv, frame0, fresh = self._loop_matrix(problem, times[i], fresh_needed)
             args = self._step_args
             if (args is None or args[0] is not problem or args[1] is not Jinv or args[2] != frame0
                     or args[3] != fresh):
@@ -247,12 +247,23 @@ class DynamicSolver:
                 continue
             ms._raise_status(solver, status, norms, i, times, problem)
 
+    def _loop_matrix(self, problem, t1, fresh_needed):
+        """solver.compiled_matrix as _compiled_loop asks for it (with the co-rotational rate its matrix carries,
+        where the system has one: main_system._matrix_rate)."""
+        rate = getattr(ms, "_matrix_rate", None)
+        if rate is None:
+            return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed)
+        return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed,
+                                           rate(self.solver, problem, t1))
+
     def _make_step_args(self, problem, Jinv, frame0, fresh):
-        """The fixed arguments of the compiled loop's kernel call (as _compiled_loop builds them)."""
+        """The fixed arguments of the compiled loop's kernel call (as _compiled_loop builds them; the bitwise
+        test of tests/test_fncf_structure.py holds the two together)."""
         solver, nt = self.solver, self.solver.newton
-        h = self.h
-        corot = bool(solver.alpha_settings.corotationalFrame and problem.free_frame)
-        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, corot], dtype=np.int64)
+        h, ga = self.h, solver.alpha_settings
+        corot = (problem.corotational_ints(ga) if hasattr(problem, "corotational_ints")
+                 else [bool(ga.corotationalFrame and problem.free_frame)])
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, *corot], dtype=np.int64)
         floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
                            solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
                            nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
