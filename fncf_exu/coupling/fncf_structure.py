@@ -13,21 +13,29 @@ body's physics is the one written in the items, and a variable basis runs on it.
   Not from the angular momentum: that needs the body's inertia split, which is the item's business.
 * Damping dissipation: h v̄ᵀDv̄ per step, v̄ the step's mean velocity, with the system's damping matrix: exactly
   what the trapezoidal rule (generalized-α at ρ∞ = 1, the default here) dissipates on the linear part.
+* Cost: per DEM step one compiled call writes the load row, the generalized-α step is the compiled loop's kernel,
+  one compiled call keeps the books, and a contact impulse is one compiled call (generalized impulse, KKT jump,
+  books; :mod:`fncf_exu.system.step_kernels`). Sets whose numbering is not the full one (a variable basis that
+  dropped modes) take the Python path, the same kernels' pieces one by one.
 * Modes with ω_k·dt > ``low_mode_limit`` (``unresolved="quasi-static"``, the default) are not in the FNCF body: they
   follow their held force quasi-statically, q_k = f_k/ω_k², without velocity, as in ModalStructure (the spin's
   load on them, ~1e-10 m at 100 rpm, is left out). ``"integrated"`` keeps every mode in the body: generalized-α
   then integrates modes with ω·dt up to 15 at the DEM step, and the held forces pump them (measured: the
   sphere-impact audit creates 176 % of the impact energy at ρ∞ = 1, 15 % at ρ∞ = 0).
 """
+from types import SimpleNamespace
+
 import numpy as np
 
 from fncf_exu import system as fs
 from fncf_exu.coupling.modal_boundary import ModalBoundary
-from fncf_exu.errors import SettingsError
+from fncf_exu.errors import LoadError, SettingsError
 from fncf_exu.items.load_body_external import LoadBodyExternal
+from fncf_exu.system import step_kernels as SK
 from fncf_exu.system.stepper import DynamicSolver
 
 UNRESOLVED = ("quasi-static", "integrated")
+_NONE = np.zeros(0)
 DEFAULT_SPECTRAL_RADIUS = 1.0      # no numerical dissipation: the books close (tests/test_fncf_structure.py)
 
 
@@ -96,14 +104,62 @@ class FNCFStructure(ModalBoundary):
         self._loaded_modes = np.flatnonzero(self._loaded)
         self.held = np.zeros(self.m)               # modal force over the next step
         self.held_moment = 0.0
-        self.damping_dissipation = 0.0
-        self.drive_work = 0.0
-        self.drive_impulse = 0.0
-        self.impulse_work = 0.0                    # work of the applied jumps on the body
-        self.load_work = 0.0                       # work of the held forces (and moments)
+        # drive work and impulse, damping dissipation, work of the jumps and of the held forces (and moments), and
+        # the drive power and torque now: one array the compiled books update in place
+        self._books = np.zeros(SK.N_BOOKS)
         self.received_impulse = np.zeros(self.mbs.full.nq)   # Σ generalized impulses (jumps + held force · dt)
-        self._powers = self._step_powers()
+        self._books[SK.POWER], self._books[SK.TORQUE] = self._step_powers()
         self._Q_prev = np.zeros(self.mbs.full.nq)
+        self._Q = np.zeros(self.mbs.full.nq)
+        self._low_c = np.ascontiguousarray(self.low, dtype=np.bool_)
+        self._kernel_cache = {}                    # per active set: the compiled books' arguments (or None)
+        self._plan = None
+        self._drive_at = (-1, 0.0, 0.0)
+        self._modal_layout = None
+        self._q_at = None
+        self._state_at = None                      # (step, set, q, v) after a step, until a jump changes v
+        self._node_views = {}
+        self._wakes = hasattr(self.solver.basis, "threshold_abs")   # a variable basis: impulses may wake modes
+        self._warm_up()
+
+    def _warm_up(self):
+        """Load a step's and a jump's compiled calls (numba's cache) outside any timed loop: each on copies (the
+        jump with a non-finite impulse, which it refuses before anything), nothing of the state changes."""
+        s, plan = self.solver, self._kernel_arrays()
+        row = s.load_row() if plan is not None else None
+        if row is None or self._wakes:
+            return
+        s.problem.kernel_data()                 # (cached on the set: the first step's arguments)
+        copies = lambda xs: tuple(x.copy() if isinstance(x, np.ndarray) else x for x in xs)   # noqa: E731
+        values, q0, v0 = copies(plan.buffers)
+        SK.structure_load_row(self.held.copy(), _NONE, 0.0, self._static, self._omega2_static, self._loaded_modes,
+                              np.empty(self._static.size), values, self.load._values.copy(), row.copy(),
+                              self.load.columns, s.q, s.v, q0, v0)
+        F, F1 = s.jump_functions()
+        SK.structure_step_books(self._books.copy(), q0, v0, s.q, s.v, s.lam, F, F1, values, *copies(plan.books),
+                                self.q_static.copy(), np.empty(self.m), np.empty(self.m))
+        n = s.problem.nq + s.problem.nc
+        SK.structure_jump(self._books.copy(), self.held.copy(), self.received_impulse.copy(), np.full(self.m, np.nan),
+                          self._low_c, 0.0, self.dt, s.q, s.v, s.a, s.acc, s.lam, F, F1, *s.jump_arrays(),
+                          np.zeros((0, 0)), 0.0, False, np.zeros((0, 0)), 0.0, False, True, s.jump_c_acc,
+                          np.empty((n, n)), np.empty(s.problem.nc), *plan.jump)
+
+    # ------------------------------------------------------------------ books
+
+    def _book(index, doc):
+        def get(self):
+            return float(self._books[index])
+
+        def put(self, value):
+            self._books[index] = value
+        return property(get, put, doc=doc)
+
+    drive_work = _book(SK.DRIVE_WORK, "Work of the drive constraint on the body [J].")
+    drive_impulse = _book(SK.DRIVE_IMPULSE, "∫ drive torque dt [N·m·s] (the jumps' impulsive part included).")
+    damping_dissipation = _book(SK.DAMPING, "Energy the structural damping took [J].")
+    impulse_work = _book(SK.IMPULSE_WORK, "Work of the applied jumps on the body [J].")
+    load_work = _book(SK.LOAD_WORK, "Work of the held forces and moments [J].")
+    del _book
 
     # ------------------------------------------------------------------ state
 
@@ -121,17 +177,59 @@ class FNCFStructure(ModalBoundary):
 
     @property
     def q(self):
-        return self._modal(self.solver.q, self.q_static)
+        return self._q_now().copy()
+
+    def _q_now(self):
+        """q over all modes, kept while the step and the active set are (a jump changes q̇ only)."""
+        now = self._q_at
+        if now is None or now[0] != self.solver.i or now[1] is not self.solver.problem:
+            now = self._q_at = (self.solver.i, self.solver.problem, self._modal(self.solver.q, self.q_static))
+        return now[2]
+
+    def node_deflection(self, node, q=None):
+        """Body-frame deflection (2,) of a node (ModalBoundary's product, its mode-shape view kept per node)."""
+        view = self._node_views.get(node)
+        if view is None:
+            view = self._node_views[node] = self.modes3[:, node, :].T
+        return view @ (self._q_now() if q is None else q)
 
     @property
     def v(self):
         return self._modal(self.solver.v, 0.0)
 
     def theta(self, t=None):
-        return float(self.drive.angle(self.t if t is None else t))
+        return self._drive_now()[1] if t is None else float(self.drive.angle(t))
 
     def theta_dot(self, t=None):
-        return float(self.drive.angular_velocity(self.t if t is None else t))
+        return self._drive_now()[2] if t is None else float(self.drive.angular_velocity(t))
+
+    def _drive_now(self):
+        """(step, θ, θ̇) of the drive now, evaluated once per step."""
+        now = self._drive_at
+        if now[0] != self.solver.i:
+            t = self.t
+            now = self._drive_at = (self.solver.i, float(self.drive.angle(t)), float(self.drive.angular_velocity(t)))
+        return now
+
+    def boundary_state(self):
+        """(θ, θ̇, q, v) now: what a coupling places its contact points with (q, v over all modes, as the
+        properties; the unresolved modes quasi-static)."""
+        p = self.solver.problem
+        now = self._state_at
+        if now is not None and now[0] == self.solver.i and now[1] is p:      # the step's books wrote it
+            q, v = now[2], now[3]
+            self._state_at = None
+        else:
+            lay = self._modal_layout
+            if lay is None or lay[0] is not p:
+                c = np.ascontiguousarray
+                lay = self._modal_layout = (p, c(p.active_modes, dtype=np.int64), c(p.lay.delta, dtype=np.int64))
+            q, v = np.empty(self.m), np.empty(self.m)
+            SK.modal_state(self.solver.q, self.solver.v, lay[1], lay[2], self._static,
+                           np.ascontiguousarray(self.q_static, dtype=float), q, v)
+        self._q_at = (self.solver.i, p, q.copy())
+        now = self._drive_now()
+        return now[1], now[2], q, v
 
     def kinetic_energy(self):
         v = self.solver.v
@@ -166,8 +264,10 @@ class FNCFStructure(ModalBoundary):
             qmap = p.arrays.qmap
             pj = qmap[j]
             pt = np.where(src[j] >= 0, qmap[np.maximum(src[j], 0)], -1)
-            hit = self._drive_cache[p.key] = (np.maximum(pj, 0), pj >= 0, np.maximum(pt, 0),
-                                              np.where(pt >= 0, sign[j], 0.0), int(p.arrays.cmap[self._drive_row]))
+            c = np.ascontiguousarray
+            hit = self._drive_cache[p.key] = (c(np.maximum(pj, 0), dtype=np.int64), c(pj >= 0), c(np.maximum(pt, 0),
+                                              dtype=np.int64), c(np.where(pt >= 0, sign[j], 0.0)),
+                                              int(p.arrays.cmap[self._drive_row]))
         return hit
 
     def _drive_factor(self):
@@ -175,9 +275,9 @@ class FNCFStructure(ModalBoundary):
         s = self.solver
         pj, live, pt, sign, _ = self._drive_positions()
         _, coef, fn = self._drive_terms
-        q = s.q
-        qj = q[pj] if live.all() else np.where(live, q[pj], 0.0)
-        return float((coef * s.function_rates()[fn]) @ qj), float((coef * s.function_values()[fn]) @ (sign * q[pt]))
+        F, F1 = s.jump_functions()
+        rate, lever = SK.drive_factor(s.q, F, F1, pj, live, pt, sign, coef, fn)
+        return float(rate), float(lever)
 
     def _step_powers(self, factor=None):
         """(drive power λ c_t, drive torque) now; ``factor``: the drive factor if known (it depends on q and t)."""
@@ -190,57 +290,137 @@ class FNCFStructure(ModalBoundary):
 
     # ------------------------------------------------------------------ stepping
 
+    def _kernel_arrays(self):
+        """The compiled books' arguments for the current active set (its drive row, damping and load indices, the
+        step's buffers), kept while the set is; None where the set's numbering is not the full one (then the books
+        run in Python)."""
+        p = self.solver.problem
+        plan = self._plan
+        if plan is not None and plan[0] is p:
+            return plan[1]
+        hit = self._kernel_cache.get(p.key, False)
+        if hit is False:
+            full = self.mbs.full
+            hit = None
+            if p.nq == full.nq and p.nc == full.nc:
+                pj, live, pt, sign, row = self._drive_positions()
+                _, coef, fn = self._drive_terms
+                c = np.ascontiguousarray
+                drive = (pj, live, pt, sign, c(coef, dtype=float), c(fn, dtype=np.int64), row)
+                r, col, d = p.arrays.d_coo
+                damping = (c(r, dtype=np.int64), c(col, dtype=np.int64), c(d, dtype=float))
+                load_idx = self.load.kernel_indices(self.mbs)
+                buffers = (np.empty(self.load.n_values), np.empty(p.nq), np.empty(p.nq))
+                hit = SimpleNamespace(buffers=buffers, damping=damping, books=(
+                    self.dt, *drive, *damping, *load_idx, self._Q, self._Q_prev, self.received_impulse,
+                    c(p.active_modes, dtype=np.int64), c(p.lay.delta, dtype=np.int64), self._static),
+                    jump=(*load_idx, *drive))
+            self._kernel_cache[p.key] = hit
+        self._plan = (p, hit)
+        return hit
+
     def advance(self, extra_force=None):
         """Advance [t, t + dt] with the held contact force and ``extra_force`` (modal). Generalized-α takes a load as
         its value at the step's end (second order for smooth loads; a force held over one step acts, in effect, as
         half in this step and half in the next)."""
-        f = self.held if extra_force is None else self.held + extra_force      # (held is never changed in place)
-        self.q_static = f[self._static] / self._omega2_static
-        modal = np.zeros(self.n_body)
-        modal[self._loaded_modes] = f[self._loaded_modes]
-        values = self.load.values(moment=self.held_moment, modal=modal)
         s = self.solver
-        s.SetLoadValues(self.load, values)
-        q0 = s.full_vector(s.q)
-        v0 = s.v.copy()
-        p0, tau0 = self._powers
+        self._q_at = self._state_at = None  # q_static changes now
+        problem, plan = s.problem, self._kernel_arrays()
+        row = s.load_row() if plan is not None else None
+        if row is not None:                 # one compiled call: the load row and the step's start
+            extra = _NONE if extra_force is None else np.ascontiguousarray(extra_force, dtype=float)
+            values, q0, v0 = plan.buffers
+            self.q_static = np.empty(self._static.size)
+            if extra.size not in (0, self.m) or not SK.structure_load_row(
+                    self.held, extra, float(self.held_moment), self._static, self._omega2_static, self._loaded_modes,
+                    self.q_static, values, self.load._values, row, self.load.columns, s.q, s.v, q0, v0):
+                raise LoadError(f"the held contact force must be {self.m} finite modal values and a finite moment "
+                                f"(extra_force shape {extra.shape})")
+            self.mbs._load_values_t = None         # (as SetLoadValues: no cached row of the old values)
+        else:
+            f = self.held if extra_force is None else self.held + extra_force  # (held is never changed in place)
+            self.q_static = f[self._static] / self._omega2_static
+            modal = np.zeros(self.n_body)
+            modal[self._loaded_modes] = f[self._loaded_modes]
+            values = self.load.values(moment=self.held_moment, modal=modal)
+            s.SetLoadValues(self.load, values)
+            q0 = s.q.copy() if plan is not None else s.full_vector(s.q)
+            v0 = s.v.copy()
         s.SolveSteps(1)
-        self._powers = p1, tau1 = self._step_powers()
-        h = self.dt
-        self.drive_work += 0.5 * h * (p0 + p1)
-        self.drive_impulse += 0.5 * h * (tau0 + tau1)
+        if plan is not None and s.problem is problem:        # one compiled call for the step's books
+            F, F1 = s.jump_functions()
+            q_all, v_all = np.empty(self.m), np.empty(self.m)
+            SK.structure_step_books(self._books, q0, v0, s.q, s.v, s.lam, F, F1, values, *plan.books, self.q_static,
+                                    q_all, v_all)
+            self._damping_before = plan.damping
+            self._state_at = (s.i, s.problem, q_all, v_all)      # for boundary_state, until a jump
+        else:
+            self._advance_books(q0, v0, values)
+        self.held = np.zeros(self.m)
+        self.held_moment = 0.0
+
+    def _advance_books(self, q0, v0, values):
+        """structure_step_books in Python, for a step whose active set changed or is not the full numbering."""
+        s, h, B = self.solver, self.dt, self._books
+        p0, tau0 = B[SK.POWER], B[SK.TORQUE]
+        damping_before = self._damping_before
+        p1, tau1 = self._step_powers()
+        B[SK.POWER], B[SK.TORQUE] = p1, tau1
+        B[SK.DRIVE_WORK] += 0.5 * h * (p0 + p1)
+        B[SK.DRIVE_IMPULSE] += 0.5 * h * (tau0 + tau1)
         if v0.size == s.v.size:
             vm = 0.5 * (v0 + s.v)           # h v̄ᵀDv̄: exactly what the trapezoidal rule (ρ∞ = 1) dissipates
-            self.damping_dissipation += h * _quadratic(s.problem.arrays.d_coo, vm)
+            B[SK.DAMPING] += h * _quadratic(s.problem.arrays.d_coo, vm)
         else:                               # the active set changed in the step: the trapezoid of the powers
-            self.damping_dissipation += 0.5 * h * (_quadratic(self._damping_before, v0)
-                                                   + _quadratic(s.problem.arrays.d_coo, s.v))
+            B[SK.DAMPING] += 0.5 * h * (_quadratic(damping_before, v0) + _quadratic(s.problem.arrays.d_coo, s.v))
         q1 = s.full_vector(s.q)
         Q = self.load.generalized(self.mbs, q1, values)
         # generalized-α samples the load at the step's end; its work over the step is the trapezoid of the loads
         # at both ends (exact at ρ∞ = 1 for the modal and force columns)
-        self.load_work += float((0.5 * (self._Q_prev + Q)) @ (q1 - q0))
-        self._Q_prev = Q
+        B[SK.LOAD_WORK] += float((0.5 * (self._Q_prev + Q)) @ (q1 - q0))
+        self._Q_prev[:] = Q                 # (in place: the compiled books hold these arrays)
         self.received_impulse += h * Q
-        self.held = np.zeros(self.m)
-        self.held_moment = 0.0
 
     def apply_impulse(self, modal, moment):
         """A contact impulse now: ``modal`` (Φᵀ j, body frame) jumps the low modes' velocities and is held as a force
         over the next step on the others; ``moment`` (world, about the pin) is reacted by the drive at once."""
-        modal = np.asarray(modal, dtype=float)
+        modal = np.ascontiguousarray(modal, dtype=float)
+        moment = float(moment)
+        self._state_at = None               # q̇ changes
         s = self.solver
+        plan = self._kernel_arrays()
+        if modal.shape != (self.m,) or plan is None or self._wakes:     # (a variable basis may wake modes first)
+            return self._apply_impulse_python(modal, moment)
+        held = self.held.copy()
+        F, F1 = s.jump_functions()
+        kkt, c_acc, tail = s.jump_arrays(), s.jump_c_acc, plan.jump
+        mu = np.empty(s.problem.nc)
+
+        def run(*spec):                     # one compiled call: generalized impulse, jump, books
+            return SK.structure_jump(self._books, held, self.received_impulse, modal, self._low_c, moment, self.dt,
+                                     s.q, s.v, s.a, s.acc, s.lam, F, F1, *kkt, *spec[:-1], c_acc, spec[-1], mu,
+                                     *tail)
+
+        if s.Jump(run) == SK.NOT_FINITE:
+            raise LoadError(f"a contact impulse needs finite modal values and moment, got {modal!r}, {moment!r}")
+        self.held = held
+        self._damping_before = plan.damping
+
+    def _apply_impulse_python(self, modal, moment):
+        if modal.shape != (self.m,):
+            raise LoadError(f"a contact impulse needs {self.m} modal values, got shape {modal.shape}")
+        s, B = self.solver, self._books
         jump = self.load.values(moment=moment, modal=np.where(self.low, modal, 0.0)[:self.n_body])
         g = self.load.generalized(self.mbs, s.full_vector(s.q), jump)
         rate, lever = self._drive_factor()
         mu, work = s.ApplyImpulse(g)
         mu_drive = float(mu[self._drive_row])
-        self.drive_work += mu_drive * rate
-        self.drive_impulse += -mu_drive * lever
-        self.impulse_work += work
+        B[SK.DRIVE_WORK] += mu_drive * rate
+        B[SK.DRIVE_IMPULSE] += -mu_drive * lever
+        B[SK.IMPULSE_WORK] += work
         self.received_impulse += g
         self.held = self.held + np.where(self.low, 0.0, modal / self.dt)
-        self._powers = self._step_powers((rate, lever))      # a jump changes q̇ only: the same drive factor
+        B[SK.POWER], B[SK.TORQUE] = self._step_powers((rate, lever))  # a jump changes q̇ only: the same drive factor
 
     def apply_force(self, modal, moment):
         """A force over the coming step (modal Φᵀ f and its world moment about the pin), on all modes."""
@@ -255,7 +435,7 @@ class FNCFStructure(ModalBoundary):
 def _quadratic(coo, v):
     """vᵀDv of a COO matrix (rows, cols, values)."""
     r, c, d = coo
-    return float((d * v[r]) @ v[c])
+    return float(SK.coo_quadratic(r, c, np.ascontiguousarray(d, dtype=float), np.ascontiguousarray(v, dtype=float)))
 
 
 def _row_terms(c_lin, row):

@@ -15,7 +15,8 @@ the reference :class:`~fncf_exu.coupling.modal_structure.ModalStructure`), and t
 
 Cost: the per-step geometry and books run in numba kernels (:mod:`fncf_exu.rotor.two_way_kernels`), pymunk is
 read with its batch API into reused buffers, and the proxies are set through the C setters pymunk's properties
-call; the structure is called once to advance and once for the step's impulses.
+call; the structure is called once to advance, once for its boundary state and once for the step's impulses
+(each a compiled call or two: :class:`~fncf_exu.coupling.fncf_structure.FNCFStructure`).
 """
 import math
 import time
@@ -23,7 +24,7 @@ import time
 import numpy as np
 import pymunk
 import pymunk.batch as batch
-from pymunk._chipmunk import lib as _lib
+from pymunk._chipmunk import ffi as _ffi, lib as _lib
 
 from fncf_exu.coupling.contact_mapping import ContactMapper
 from fncf_exu.coupling.energy_audit import EnergyBooks
@@ -47,9 +48,39 @@ OFFSET_FACTOR = 0.75
 MIN_MOBILITY = 1e-12        # 1/kg: a proxy of at most 1e12 kg stands in for an immovable point
 _BODY_FIELDS = (batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
                 | batch.BodyFields.ANGULAR_VELOCITY)
+_SET_FIELDS = (batch.BodyFields.ANGLE | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
+               | batch.BodyFields.ANGULAR_VELOCITY)     # batch packing order: angle, position, velocity, ω
 _ARB_FIELDS = (batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | batch.ArbiterFields.TOTAL_IMPULSE
                | batch.ArbiterFields.CONTACT_COUNT | batch.ArbiterFields.POINT_A_1 | batch.ArbiterFields.POINT_B_1
                | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2)
+
+
+class _BatchReader:
+    """pymunk.batch.get_space_bodies and get_space_arbiters (bodies: id; position, velocity, ω; arbiters: ids,
+    impulse, contact points) without their per-call cffi set-up: the same C iterators, one pmBatchedData each."""
+
+    def __init__(self, space):
+        self.space = space._space
+        self.bodies, self.arbiters = batch.Buffer(), batch.Buffer()
+        self.data = []
+        for buf, fields in ((self.bodies, _BODY_FIELDS), (self.arbiters, _ARB_FIELDS)):
+            data = _ffi.new("pmBatchedData *")
+            data.fields, data.floatArray, data.intArray = fields.value, buf._float_arr, buf._int_arr
+            self.data.append(data)
+        self.body_fn = _ffi.addressof(_lib, "pmSpaceBodyGetIteratorFuncBatched")
+        self.arbiter_fn = _ffi.addressof(_lib, "pmSpaceArbiterIteratorFuncBatched")
+
+    def read(self):
+        """(ids, bodies (n, 5), arbiter ints (k, 3), arbiter floats (k, 10)): views of the buffers, valid until
+        the next read."""
+        b, a = self.bodies, self.arbiters
+        b._float_arr.num = b._int_arr.num = a._float_arr.num = a._int_arr.num = 0
+        _lib.cpSpaceEachBody(self.space, self.body_fn, self.data[0])
+        _lib.cpSpaceEachCachedArbiter(self.space, self.arbiter_fn, self.data[1])
+        ids = np.frombuffer(b.int_buf(), dtype=np.int64)
+        return (ids, np.frombuffer(b.float_buf(), dtype=float).reshape(ids.size, 5),
+                np.frombuffer(a.int_buf(), dtype=np.int64).reshape(-1, 3),
+                np.frombuffer(a.float_buf(), dtype=float).reshape(-1, 10))
 
 
 def _rot(a):
@@ -149,7 +180,8 @@ class CoupledDrum:
         self._points, self._impulses = np.empty((64, 2)), np.empty((64, 2))
         self._sphere_of = np.empty(64, dtype=np.int64)
         self._states_next = (np.empty((self.n, 2)), np.empty((self.n, 2)), np.empty(self.n))
-        self._body_buf, self._arb_buf = batch.Buffer(), batch.Buffer()
+        self._reader = _BatchReader(space)
+        self._set_data = None                   # the proxies' batch record (see _setter)
         self._ids_n = -1
         self._after_args = None                 # the after-step kernel's fixed arguments
         g2 = float(self.gravity @ self.gravity)
@@ -161,6 +193,37 @@ class CoupledDrum:
         self.last = {}
         self._ids = None
         self._record()
+        self._warm_up()
+
+    def _warm_up(self):
+        """Load the step's compiled calls (numba's cache) outside any timed loop, on copies: the near test with no
+        plan (it stops before placing), the after-step kernel with other body ids (it stops before anything)."""
+        m, n = self._low.size, self.n
+        q = np.zeros(m)
+        near, colour = self._near_new.copy(), self._colour_new.copy()
+        K.near_and_place(np.zeros((n, 2)), np.zeros((n, 2)), self.dt, 1.0, 0.0, q, q, *self._near_args,
+                         self._colour.copy(), self._near.copy(), N_COLOURS, self._p_body.copy(), near, colour, False,
+                         self._no_rows, 0.0, 0.0, *self._place_args, self._j_last.copy(), self.neighbour_correction,
+                         OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY, self._place_out[:0], self._setter(1)[1])
+        K.place(self._p_body.copy(), self._no_rows, 0.0, 0.0, 1.0, 0.0, q, q, *self._place_args, self._j_last.copy(),
+                self.neighbour_correction, OFFSET_FACTOR, LEVER, self.dt, *self._g, MIN_MOBILITY, self._place_out[:0])
+        K.batch_records(self._place_out[:0], self._setter(1)[1])
+        self._refresh_rows()
+        args = self._after_arguments()
+        for placed in (self._no_placed, self._place_out[:2, 10:15]):     # none placed, and a slice of the placed
+            K.after_step(np.zeros(self._ids.size + 1, dtype=np.int64), np.zeros((0, 5)), np.zeros((0, 3), np.int64),
+                         np.zeros((0, 10)), np.zeros((n, 2)), np.zeros(n), self._no_rows, placed,
+                         *(x.copy() for x in self._states_next), self._points.copy(), self._impulses.copy(),
+                         self._sphere_of.copy(), self._j_last.copy(), np.empty(m), 1.0, 0.0,
+                         self.coupling != "rigid", *args)
+
+    def _after_arguments(self):
+        """The after-step kernel's fixed arguments (body rows, gravity, the boundary and its mode shapes)."""
+        if self._after_args is None:
+            self._after_args = (self._ids, self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
+                                float(self.gravity[0]), float(self.gravity[1]), self.dt, PREDICTOR_GAIN,
+                                *self._edge, *self._edge_ends, self._modes_n, self._low)
+        return self._after_args
 
     def _shapes(self, body):
         shapes = _rotor_shapes(body, self.geometry, self.settings)
@@ -176,6 +239,8 @@ class CoupledDrum:
         return self.n_steps * self.dt
 
     def sphere_states(self):
+        if self._states is not None:         # read with the last step's contacts (pymunk's batch)
+            return tuple(x.copy() for x in self._states)
         pos = np.array([tuple(b.position) for b in self.spheres], dtype=float)
         vel = np.array([tuple(b.velocity) for b in self.spheres], dtype=float)
         omega = np.array([b.angular_velocity for b in self.spheres], dtype=float)
@@ -217,7 +282,12 @@ class CoupledDrum:
         s, mp = self.structure, self.mapper
         self._after_args = None
         self._modes_src = s.modes3
-        self._modes_n = np.ascontiguousarray(np.transpose(s.modes3, (1, 0, 2)))      # (nodes, m, 2)
+        # the boundary nodes' mode shapes only, (boundary nodes, m, 2), and the edges' ends renumbered into them:
+        # the kernels read these every step (a sixth of all nodes' shapes: they stay in cache)
+        nodes, ends = np.unique(np.concatenate([mp.i, mp.j]), return_inverse=True)
+        self._modes_n = np.ascontiguousarray(np.transpose(s.modes3[:, nodes, :], (1, 0, 2)))
+        self._edge_ends = (np.ascontiguousarray(ends[:mp.i.size], dtype=np.int64),
+                           np.ascontiguousarray(ends[mp.i.size:], dtype=np.int64))
         self._low = np.ascontiguousarray(s.low, dtype=np.bool_)
         self._low_idx = np.flatnonzero(self._low)
         self._phi_max = np.max(np.linalg.norm(s.modes3, axis=2), axis=1)
@@ -229,7 +299,7 @@ class CoupledDrum:
         # the kernels' fixed arguments
         self._near_args = (self._phi_max, float(g.hub_radius), *self._frames, 0.5 * (pc.s0 + g.paddle_radius),
                            0.5 * (g.paddle_radius - pc.s0), float(pc.hw), float(self.settings.sphere_radius))
-        self._place_args = (self._modes_n, self._low_idx, mp.i, mp.j, *self._edge)
+        self._place_args = (self._modes_n, self._low_idx, *self._edge_ends, *self._edge)
         self._g = (float(self.gravity[0]), float(self.gravity[1]))
 
     def _place_proxies(self, pos, vel):
@@ -238,15 +308,25 @@ class CoupledDrum:
         s, dt = self.structure, self.dt
         if s.modes3 is not self._modes_src:
             self._geometry_arrays()
-        theta, w = s.theta(), s.theta_dot()
+        if hasattr(s, "boundary_state"):
+            theta, w, q, v = s.boundary_state()
+        else:
+            theta, w = s.theta(), s.theta_dot()
+            q, v = np.ascontiguousarray(s.q, dtype=float), np.ascontiguousarray(s.v, dtype=float)
         cth, sth = math.cos(theta), math.sin(theta)
-        q, v = np.ascontiguousarray(s.q, dtype=float), np.ascontiguousarray(s.v, dtype=float)
         near, colour = self._near_new, self._colour_new
-        bad, dirty = K.near_and_colour(pos, vel, dt, cth, sth, q, *self._near_args, self._colour, self._near,
-                                       N_COLOURS, self._p_body, near, colour)
+        plan = self._plan
+        active = plan[0] if plan is not None else self._no_rows
+        out = self._place_out[:active.size]
+        data, floats = self._setter(active.size)
+        # one compiled call while the plan holds: near pieces and colours, then the placement
+        bad, dirty, placed = K.near_and_place(
+            pos, vel, dt, cth, sth, q, v, *self._near_args, self._colour, self._near, N_COLOURS, self._p_body, near,
+            colour, plan is not None, active, theta, w, *self._place_args, self._j_last, self.neighbour_correction,
+            OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY, out, floats)
         if bad >= 0:
             raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
-        if dirty or self._plan is None:
+        if not placed:
             self._replan(colour, near)
         self._colour, self._colour_new = colour, self._colour
         self._near, self._near_new = near, self._near
@@ -254,20 +334,33 @@ class CoupledDrum:
         self.proxy_steps += active.size
         if not active.size:
             return self._no_rows, self._no_placed
-        out = self._place_out[:active.size]
-        K.place(self._p_body, active, theta, w, cth, sth, q, v, *self._place_args, self._j_last,
-                self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
-        # the setters' own C calls, in their order, without pymunk's Python wrappers
+        if not placed:
+            out = self._place_out[:active.size]
+            K.place(self._p_body, active, theta, w, cth, sth, q, v, *self._place_args, self._j_last,
+                    self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
+            data, floats = self._setter(active.size)
+            K.batch_records(out, floats)
+        # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then angle,
+        # position, velocity and ω in one call of pymunk's batch setter (the same setters in this order) per body
         lib = _lib
-        for cp, o in zip(bodies, out.tolist()):
+        data.floatArray.num = 0
+        for cp, o in zip(bodies, out[:, :4].tolist()):
             lib.cpBodySetMass(cp, o[0])
             lib.cpBodySetMoment(cp, o[1])
             lib.cpBodySetCenterOfGravity(cp, (o[2], o[3]))
-            lib.cpBodySetAngle(cp, o[4])
-            lib.cpBodySetPosition(cp, (o[5], o[6]))
-            lib.cpBodySetVelocity(cp, (o[7], o[8]))
-            lib.cpBodySetAngularVelocity(cp, o[9])
+            lib.pmSpaceBodySetIteratorFuncBatched(cp, data)
         return slots, out[:, 10:15]
+
+    def _setter(self, k):
+        """pymunk's batch record (angle, position, velocity, ω) for k bodies, and a float view of its array."""
+        if self._set_data is None or self._set_data[2] < k:
+            n = max(2 * k, 16)
+            arr, values = _ffi.new("pmFloatArray *"), _ffi.new("cpFloat[]", 6 * n)
+            arr.num, arr.max, arr.arr = 0, 6 * n, values
+            data = _ffi.new("pmBatchedData *")
+            data.fields, data.floatArray, data.intArray = _SET_FIELDS.value, arr, _ffi.NULL
+            self._set_data = ((data, arr, values), np.frombuffer(_ffi.buffer(values), dtype=float), n)
+        return self._set_data[0][0], self._set_data[1]
 
     def _replan(self, colour, near):
         """Shape filters and proxy slots after a sphere's colour or near pieces changed: the plan (active spheres,
@@ -357,19 +450,7 @@ class CoupledDrum:
         self.n_steps += 1
         # the step's contacts and velocities, in one call each
         self._refresh_rows()
-        bodies, arb = self._body_buf, self._arb_buf
-        bodies.clear()
-        arb.clear()
-        batch.get_space_bodies(self.space, _BODY_FIELDS, bodies)
-        ids = np.frombuffer(bodies.int_buf(), dtype=np.int64)
-        if not K.same(ids, self._ids):
-            self._ids = None
-            self._refresh_rows()
-        rows = self._proxy_row[slots]
-        fb = np.frombuffer(bodies.float_buf(), dtype=float).reshape(ids.size, 5)
-        batch.get_space_arbiters(self.space, _ARB_FIELDS, arb)
-        ai = np.frombuffer(arb.int_buf(), dtype=np.int64).reshape(-1, 3)
-        af = np.frombuffer(arb.float_buf(), dtype=float).reshape(-1, 10)
+        ids, fb, ai, af = self._reader.read()
         n_arb = ai.shape[0]
         if self._points.shape[0] < n_arb:
             self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
@@ -377,16 +458,18 @@ class CoupledDrum:
         load = self.coupling != "rigid"
         if load and s.modes3 is not self._modes_src:
             self._geometry_arrays()
-        if self._after_args is None:
-            self._after_args = (self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
-                                float(self.gravity[0]), float(self.gravity[1]), dt, PREDICTOR_GAIN, *self._edge,
-                                self.mapper.i, self.mapper.j, self._modes_n, self._low)
         theta = s.theta() if self.coupling == "two-way" else s.theta(self.t) if load else 0.0
         modal = np.empty(self._low.size)
         points, impulses = self._points, self._impulses
-        n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
-            ids, fb, ai, af, vel, omega, rows, placed, *self._states_next, points, impulses, self._sphere_of,
-            self._j_last, modal, math.cos(theta), math.sin(theta), load, *self._after_args)
+        while True:                         # (twice where pymunk's body order changed: rows refreshed)
+            n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
+                ids, fb, ai, af, vel, omega, self._proxy_row[slots], placed, *self._states_next, points, impulses,
+                self._sphere_of, self._j_last, modal, math.cos(theta), math.sin(theta), load,
+                *self._after_arguments())
+            if n_rot >= 0:
+                break
+            self._ids = None
+            self._refresh_rows()
         self.dem_dissipation += dissipation
         t_impulse = 0.0
         self.last_structure_impulse = np.zeros(2)

@@ -294,6 +294,40 @@ def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, ed
 
 
 @njit(cache=True)
+def _lexsort4(af, n):
+    """np.lexsort of the rows of af[:n] by columns 0 (primary), 1, 2, 3: a stable sort on column 0, then the runs
+    of equal column 0 (rare: points coincide) sorted stably by the rest."""
+    key = np.empty(n)
+    for t in range(n):
+        key[t] = af[t, 0]
+    idx = np.argsort(key, kind="mergesort")
+    start = 0
+    while start < n:
+        end = start + 1
+        while end < n and af[idx[end], 0] == af[idx[start], 0]:
+            end += 1
+        for t in range(start + 1, end):               # insertion: moves only past strictly greater rows
+            x = idx[t]
+            u = t
+            while u > start and _row_less(af, x, idx[u - 1]):
+                idx[u] = idx[u - 1]
+                u -= 1
+            idx[u] = x
+        start = end
+    return idx
+
+
+@njit(cache=True)
+def _row_less(af, x, y):
+    for c in range(1, 4):
+        if af[x, c] < af[y, c]:
+            return True
+        if af[x, c] > af[y, c]:
+            return False
+    return False
+
+
+@njit(cache=True)
 def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy, dt, placed_row, placed,
              rotor_row, pos_out, vel_out, omega_out, points, impulses, sphere_of):
     """The step's contacts from pymunk's batch buffers (bodies: id; cog, velocity, ω; arbiters: body ids,
@@ -331,12 +365,7 @@ def contacts(ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy
         omega_out[i] = fb[r, 4]
     n_arb = ai.shape[0]
     # pymunk lists arbiters in hash order (of ids that differ run to run): sums go in the order of where they are
-    idx = np.arange(n_arb)
-    for c in range(3, -1, -1):                        # np.lexsort: stable sorts, the last key (column 0) last
-        key = np.empty(n_arb)
-        for t in range(n_arb):
-            key[t] = af[idx[t], c]
-        idx = idx[np.argsort(key, kind="mergesort")]
+    idx = _lexsort4(af, n_arb)
     dissipation = 0.0
     rotor_work = 0.0
     n_rot = 0
@@ -456,11 +485,14 @@ def sphere_energy(pos, vel, omega, mass, moment, gx, gy):
 
 @njit(cache=True)
 def after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel, new_omega, points, impulses,
-               sphere_of, j_last, modal, cth, sth, load, rows_sorted, order, sphere_row, rotor_row, gx, gy, dt, gain,
-               a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low):
+               sphere_of, j_last, modal, cth, sth, load, expected_ids, rows_sorted, order, sphere_row, rotor_row, gx,
+               gy, dt, gain, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low):
     """One call after pymunk's step: :func:`contacts`, :func:`predict` and, if ``load``, :func:`couple` at the
     rotor angle (cth, sth). Returns (number of rotor contacts, DEM dissipation, rigid rotor work, rotor impulses'
-    sum x, y, largest norm, their moment about the pin, the structure's received impulse x, y, cross-term energy)."""
+    sum x, y, largest norm, their moment about the pin, the structure's received impulse x, y, cross-term energy);
+    number −1, nothing done, when the bodies' ids are not ``expected_ids`` (the rows must be refreshed)."""
+    if not same(ids, expected_ids):
+        return -1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     n_rot, dissipation, rotor_work, jsx, jsy, jmax = contacts(
         ids, fb, ai, af, rows_sorted, order, sphere_row, vel, omega, gx, gy, dt, placed_row, placed, rotor_row,
         new_pos, new_vel, new_omega, points, impulses, sphere_of)
@@ -470,3 +502,30 @@ def after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel
         moment, sx, sy, cross = couple(points[:n_rot], impulses[:n_rot], cth, sth, a, e, e2, midpoints,
                                        n_candidates, edge_i, edge_j, modes_n, low, modal)
     return n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross
+
+
+@njit(cache=True)
+def near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius, prev_colour,
+                   prev_near, n_colours, p_body, near, colour, have_plan, active, theta, w, modes_n, low_idx, edge_i,
+                   edge_j, a, e, e2, midpoints, n_candidates, j_last, correction, offset_factor, lever, gx, gy,
+                   min_mobility, out, floats):
+    """:func:`near_and_colour`, then, where the spheres' colours and near pieces did not change (the plan's
+    ``active`` holds), :func:`place` and the batch setter's records (angle, origin, velocity, ω) into ``floats``.
+    Returns (bad, dirty, placed)."""
+    bad, dirty = near_and_colour(pos, vel, dt, cth, sth, q, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius,
+                                 prev_colour, prev_near, n_colours, p_body, near, colour)
+    if bad >= 0 or dirty or not have_plan:
+        return bad, dirty, False
+    if active.size:
+        place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
+              n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out)
+        batch_records(out, floats)
+    return bad, dirty, True
+
+
+@njit(cache=True)
+def batch_records(out, floats):
+    """pymunk's batch setter records (angle, origin x, y, velocity x, y, ω) of placed proxies (out[:, 4:10])."""
+    for r in range(out.shape[0]):
+        for c in range(6):
+            floats[6 * r + c] = out[r, 4 + c]

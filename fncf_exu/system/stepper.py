@@ -9,7 +9,9 @@ It shares SolveDynamic's set-up and compiled loop (:func:`fncf_exu.system.main_s
 ``_compiled_inputs``, ``_compiled_loop``): the same integrator, basis, records and sensors; stepping in pieces
 reproduces one SolveDynamic bitwise (tests/test_fncf_structure.py). ``_compiled_loop`` returns its final
 (problem, q, v, a, acc, lam, i): after an active-set change its arrays are new ones, so a caller that goes on
-stepping needs them.
+stepping needs them. ``SolveSteps(1)`` without basis decisions (a fixed basis) is that loop's kernel call for one
+step with its arguments kept between calls (a co-simulation steps one step at a time: the loop's per-call set-up
+cost more than the step); the impulse's jump is one compiled call (:mod:`fncf_exu.system.step_kernels`).
 """
 import time
 from types import SimpleNamespace
@@ -20,9 +22,8 @@ import scipy.linalg as la
 from fncf_exu.errors import LoadError, SettingsError, SolverDivergenceError
 from fncf_exu.solvers.generalized_alpha import State
 from fncf_exu.system import main_system as ms
-
-REFINEMENT_SWEEPS = 12          # sweeps of the cached (stale, rotated) KKT factor before refactoring
-REFINEMENT_TOLERANCE = 1e-13
+from fncf_exu.system import step_kernels as SK
+from fncf_exu.system.step_kernels import REFINEMENT_SWEEPS, REFINEMENT_TOLERANCE  # noqa: F401
 
 
 class DynamicSolver:
@@ -45,6 +46,7 @@ class DynamicSolver:
                                                 run.checkpoints)
             self._in_kernel = ms._modal_load_table(run.basis, run.problem, run.tables, int(self._selection[0]),
                                                    run.result.delta.shape[1])
+            _kernels().warm_up_held()      # the one-step path's kernels, loaded outside any timed loop
         else:
             s = run.state
             self._q, self._v, self._a, self._acc, self._lam = (np.array(x, dtype=float)
@@ -52,7 +54,14 @@ class DynamicSolver:
             run.result.t[:] = run.times
         self._problem = run.problem
         self.i = 0                         # steps completed
+        self.jump_c_acc = (1 - self.solver.alpha_f) / (1 - self.solver.alpha_m)   # Δaux = c Δq̈ (as a step's)
+        t = run.tables
+        self._rows_contiguous = t is not None and all(x.dtype == np.float64 and x.flags.c_contiguous
+                                                      for x in (t.values, t.rates))
         self._kkt = {}
+        self._kkt_matrix = None
+        self._jump_cache = {}
+        self._step_args = None
         self._jacobian_index = {}
         self._wall = 0.0
         return self
@@ -121,6 +130,15 @@ class DynamicSolver:
                 tables.modal_loads[self.i] = tables.values[self.i] @ self._problem.modal_patterns
         self.mbs._load_values_t = None
 
+    def load_row(self):
+        """The tabulated row (a view) that :meth:`SetLoadValues` writes for the coming step; None where it would
+        write more than the row (no table, past the end, or the predictive basis' modal load table)."""
+        run = self.run
+        tables = run.tables if run is not None else None
+        if tables is None or self.i >= run.n_steps or tables.modal_loads.shape[0] == tables.values.shape[0]:
+            return None
+        return tables.values[self.i]
+
     # ---- stepping ----------------------------------------------------------------------------
     def SolveSteps(self, n=1):
         """Advance n steps (the basis may change the active set in between); returns the time reached."""
@@ -131,6 +149,19 @@ class DynamicSolver:
             raise SettingsError(f"SolveSteps({n}) runs past the last of timeIntegration.numberOfSteps="
                                 f"{run.n_steps} steps (completed {self.i})")
         start = time.perf_counter()
+        if n == 1 and self._single_step_ready():
+            self.mbs._run_table = (run.times, run.tables.values)
+            try:
+                self._single_step()
+            except (SolverDivergenceError, LoadError) as err:
+                self.result.store_sensors()
+                err.partial_result = self.result
+                raise
+            finally:
+                self.mbs._run_table = None
+                self.mbs._load_values_t = None
+                self._wall += time.perf_counter() - start
+            return self.t
         mbs = self.mbs
         mbs._run_table = (run.times, run.tables.values) if run.tables is not None else None
         try:
@@ -162,6 +193,87 @@ class DynamicSolver:
             self._wall += time.perf_counter() - start
         return self.t
 
+    def _single_step_ready(self):
+        """The one-step path applies: the compiled engine with no basis decisions (no SELECT) and no checkpoint,
+        the step's loads valid."""
+        run = self.run
+        if not run.compiled or self._in_kernel or self._selection[0] != 0 or run.checkpoints.every_steps:
+            return False
+        tables = run.tables
+        return self.i + 1 < tables.n_valid or (tables.error is None and self.i + 1 <= tables.n_valid)
+
+    def _single_step(self):
+        """One step of :func:`~fncf_exu.system.main_system._compiled_loop` (the same kernel call, refresh and
+        error handling) with the kernel's arguments kept between steps: a co-simulation steps one step at a
+        time, and the loop's per-call set-up would cost more than the step."""
+        kernels = _kernels()
+        run, solver, problem, i = self.run, self.solver, self._problem, self.i
+        tables, times, h, result = run.tables, run.times, self.h, self.result
+        fresh_needed = False
+        while True:
+            Jinv, frame0, fresh = self._loop_matrix(problem, times[i], fresh_needed)
+            args = self._step_args
+            if (args is None or args[0] is not problem or args[1] is not Jinv or args[2] != frame0
+                    or args[3] != fresh):
+                args = self._step_args = self._make_step_args(problem, Jinv, frame0, fresh)
+            _, _, _, _, P, group, px, py, ints, floats, basis, bound, rec, dropped, projection = args
+            # the projection's columns are cached per set: their tuple, and the kernel's arguments held natively
+            # with it (one object to unbox per call, not ~80 arrays), are rebuilt only when the cache's entry is
+            if projection is None or solver.cache.get((problem.key, "projection-columns")) is not projection[0]:
+                projection = (None, ms._projection_data(solver, problem, times[i], self._q, tables), None)
+                if problem._rot[0] >= 0 and projection[1][-2][0]:
+                    held = kernels.held_arguments(P, tables.values, times, Jinv, group, px, py, ints, floats,
+                                                  self._selection, basis, bound, rec, projection[1])
+                    projection = (solver.cache.get((problem.key, "projection-columns")), projection[1], held)
+                    self._step_args = args[:-1] + (projection,)
+            if projection[2] is not None:
+                status, i_ret, iterations, norms, self._selection[3] = kernels.integrate_held(
+                    projection[2], self._q, self._v, self._a, self._acc, self._lam, i, i + 1)
+            else:
+                status, i_ret, iterations, norms, self._selection[3] = kernels.integrate(
+                    self._q, self._v, self._a, self._acc, self._lam, P, tables.values, times, Jinv, group, px, py,
+                    ints, floats, self._selection, basis, bound, rec, i, i + 1, projection[1])
+            if dropped:
+                ms._store_records(result, problem, rec, i, i_ret)
+            solver.stats.newton_iterations += iterations
+            solver.stats.factorizations += int(norms[3])
+            solver.stats.jacobian_updates += int(norms[3])
+            if status == kernels.DONE:
+                solver.stats.steps += 1
+                result.completed = self.i = i + 1
+                return
+            if status == kernels.REFRESH or (status == kernels.NOT_CONVERGED and not fresh):
+                fresh_needed = True
+                continue
+            ms._raise_status(solver, status, norms, i, times, problem)
+
+    def _loop_matrix(self, problem, t1, fresh_needed):
+        """solver.compiled_matrix as _compiled_loop asks for it (with the co-rotational rate its matrix carries,
+        where the system has one: main_system._matrix_rate)."""
+        rate = getattr(ms, "_matrix_rate", None)
+        if rate is None:
+            return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed)
+        return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed,
+                                           rate(self.solver, problem, t1))
+
+    def _make_step_args(self, problem, Jinv, frame0, fresh):
+        """The fixed arguments of the compiled loop's kernel call (as _compiled_loop builds them; the bitwise
+        test of tests/test_fncf_structure.py holds the two together)."""
+        solver, nt = self.solver, self.solver.newton
+        h, ga = self.h, solver.alpha_settings
+        corot = (problem.corotational_ints(ga) if hasattr(problem, "corotational_ints")
+                 else [bool(ga.corotationalFrame and problem.free_frame)])
+        ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, *corot], dtype=np.int64)
+        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
+                           solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
+                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
+                           ms.CONVERGED_CONSTRAINTS * nt.constraintTolerance, solver.alpha_m, solver.alpha_f])
+        rec = ms._record_data(self.result, problem)
+        dropped = bool(self.result.q_index.size and np.any(rec[5] < 0))
+        return (problem, Jinv, frame0, fresh, problem.kernel_data(), problem.group, problem._px, problem._py, ints,
+                floats, problem.basis_data(self._dwell, self.run.tables.modal_loads),
+                problem.bound_data(solver.deflection_limits), rec, dropped, None)
+
     def FinalizeSolver(self):
         """Records and sensors of the steps so far (``mbs.GetSensorStoredData``); returns the Result."""
         self._require()
@@ -175,7 +287,8 @@ class DynamicSolver:
         positions are linear in q) at the current time: Δq̇ = Π M⁻¹ impulse with Π the mass-orthogonal projection
         onto the velocity constraints, i.e. [[M, C_qᵀ], [C_q, 0]] [Δq̇; μ] = [impulse; 0]; μ are the constraint
         impulses. Then (q̈, λ) are made consistent again (M Δq̈ + C_qᵀ Δλ = −D Δq̇, C_q Δq̈ = −Δ(q̇ᵀHq̇ + 2 Ċ_q q̇))
-        and the auxiliary acceleration follows Δq̈ as after a step's projection.
+        and the auxiliary acceleration follows Δq̈ as after a step's projection (:func:`~fncf_exu.system.
+        step_kernels.kkt_jump`).
 
         With a variable basis and ``activate``, inactive modes the impulse would give more than the basis'
         threshold of energy are activated first (a velocity jump is no load: the predictive rule cannot see it).
@@ -187,73 +300,74 @@ class DynamicSolver:
             raise LoadError(f"impulse must be {full.nq} finite values (full numbering), got shape {impulse.shape}")
         if activate:
             self._activate_for(impulse)
-        problem = self._problem
-        A = problem.arrays
-        g = impulse[A.keep_q]
-        nq = problem.nq
-        F = self.function_values()
-        C = self._constraint_jacobian(problem, F)
-        solve = self._kkt_solver(problem, C)
-        x = solve(np.concatenate([g, np.zeros(problem.nc)]))
-        dv, mu = x[:nq], x[nq:]
-        v_old = self._v.copy()
-        v_new = v_old + dv
-        d_term = _acceleration_term_change(A, self.function_rates(), v_old, v_new)
-        rhs = np.concatenate([-(problem.damping @ dv), -d_term])
-        y = solve(rhs)
-        da, dlam = y[:nq], y[nq:]
-        c_acc = (1 - self.solver.alpha_f) / (1 - self.solver.alpha_m)
-        self._v[:] = v_new
-        self._a += da
-        self._acc += c_acc * da
-        self._lam += dlam
+        A = self._problem.arrays
+        g = np.ascontiguousarray(impulse[A.keep_q])
+        mu = np.empty(self._problem.nc)
+        F, F1 = self.jump_functions()
+        arrays, c_acc = self.jump_arrays(), self.jump_c_acc
+        work = [0.0]
+
+        def run(*spec):
+            code, work[0] = SK.kkt_jump(self._q, self._v, self._a, self._acc, self._lam, g, F, F1, *arrays, *spec[:-1],
+                                        c_acc, spec[-1], mu)
+            return code
+
+        self.Jump(run)
         mu_full = np.zeros(full.nc)
         mu_full[A.keep_c] = mu
-        return mu_full, float(g @ (0.5 * (v_old + v_new)))
+        return mu_full, float(work[0])
 
-    def _constraint_jacobian(self, problem, F):
-        """``problem.arrays.constraint_jacobian(F, q)`` (same sums in the same order) in one bincount over flat
-        indices cached per active set (problem.key holds mbs.version)."""
-        A, q = problem.arrays, self._q
-        cq, cl = A.c_quad, A.c_lin
-        flat = self._jacobian_index.get(problem.key)
-        if flat is None:
-            flat = self._jacobian_index[problem.key] = np.concatenate(
-                [cq["row"] * A.nq + cq["j"], cq["row"] * A.nq + cq["k"], cl["row"] * A.nq + cl["j"]])
-        w = np.concatenate([cq["coef"] * q[cq["k"]], cq["coef"] * q[cq["j"]], cl["coef"] * F[cl["fn"]]])
-        return np.bincount(flat, w, minlength=A.nc * A.nq).reshape(A.nc, A.nq)
+    def jump_functions(self):
+        """(F, F') now as contiguous arrays: the time functions a jump kernel reads."""
+        tables = self.run.tables
+        if self.i and tables is not None and self._rows_contiguous:
+            return tables.values[self.i - 1], tables.rates[self.i - 1]
+        c = np.ascontiguousarray
+        return c(self.function_values(), dtype=float), c(self.function_rates(), dtype=float)
 
-    def _kkt_solver(self, problem, C):
-        """rhs ↦ [[M, Cᵀ], [C, 0]]⁻¹ rhs with an inverse cached per active set (small dense systems: matrix products,
-        no LAPACK call overhead), rotated into the current frame where the equations are equivariant and refined
-        against the exact matrix; re-inverted when refinement stalls."""
-        nq, nc = problem.nq, problem.nc
-        K = np.zeros((nq + nc, nq + nc))
-        K[:nq, :nq], K[:nq, nq:], K[nq:, :nq] = problem.mass, C.T, C
+    def jump_arrays(self):
+        """The current active set's arrays of :func:`~fncf_exu.system.step_kernels.kkt_jump` (M, D, the constraint
+        rows, the frame's coordinate pairs), cached per set."""
+        problem = self._problem
+        hit = self._jump_cache.get(problem.key)
+        if hit is None:
+            A, c = problem.arrays, np.ascontiguousarray
+            cq, cl = A.c_quad, A.c_lin
+            i64 = np.int64
+            hit = self._jump_cache[problem.key] = (
+                c(problem.mass, dtype=float), c(problem.damping, dtype=float), c(cq["row"], dtype=i64),
+                c(cq["j"], dtype=i64), c(cq["k"], dtype=i64), c(cq["coef"], dtype=float), c(cl["row"], dtype=i64),
+                c(cl["j"], dtype=i64), c(cl["coef"], dtype=float), c(cl["fn"], dtype=i64),
+                c(problem._px, dtype=i64), c(problem._py, dtype=i64))
+        return hit
+
+    def Jump(self, run):
+        """Runs a jump kernel ``run(inv1, phi1, fresh1, inv2, phi2, fresh2, reuse2, K) → code`` (the solves of
+        :func:`~fncf_exu.system.step_kernels.kkt_jump`) with the KKT inverse cached per active set, rotated into the
+        current frame where the equations are equivariant and refined against the exact matrix K (small dense
+        systems: matrix products, no LAPACK call per jump). A stale solve leaves the state untouched: K is
+        re-inverted and the kernel runs again, the solves before the stale one repeating what they did. Returns the
+        kernel's last code (JUMP_DONE, or its own)."""
+        problem = self._problem
+        n = problem.nq + problem.nc
+        K = self._kkt_matrix
+        if K is None or K.shape[0] != n:
+            K = self._kkt_matrix = np.empty((n, n))
         entry = self._kkt.get(problem.key)
-        rotated = None
-        if entry is not None:
-            Kinv, frame0 = entry
-            phi = problem.frame_angle(self._q) - frame0
-            rotated = Kinv if phi == 0.0 or problem._px.size == 0 else _rotated(problem, Kinv, phi)
-
-        def solve(rhs):
-            nonlocal rotated
-            if rotated is not None:
-                tol = REFINEMENT_TOLERANCE * max(float(np.abs(rhs).max()), 1e-300)
-                x = rotated @ rhs
-                for _ in range(REFINEMENT_SWEEPS):
-                    r = rhs - K @ x
-                    if float(np.abs(r).max()) <= tol:
-                        return x
-                    x = x + rotated @ r
-            Kinv = la.inv(K, check_finite=False)
-            self._kkt[problem.key] = (Kinv, problem.frame_angle(self._q))
+        spec1 = (_NO_INVERSE, 0.0, False) if entry is None else (entry[0], _frame_angle(problem, self._q) - entry[1],
+                                                                 False)
+        spec2, reuse = (_NO_INVERSE, 0.0, False), True
+        while True:
+            code = run(*spec1, *spec2, reuse, K)
+            if code not in (SK.FIRST_SOLVE_STALE, SK.SECOND_SOLVE_STALE):
+                return code
+            Kinv = np.ascontiguousarray(la.inv(K, check_finite=False))
+            self._kkt[problem.key] = (Kinv, _frame_angle(problem, self._q))
             self.solver.stats.projection_factorizations += 1
-            rotated = Kinv
-            return Kinv @ rhs
-
-        return solve
+            if code == SK.FIRST_SOLVE_STALE:       # the second solve then refines with it
+                spec1, reuse = (Kinv, 0.0, True), True
+            else:
+                spec2, reuse = (Kinv, 0.0, True), False
 
     def _activate_for(self, impulse):
         basis, problem = self.basis, self._problem
@@ -287,21 +401,23 @@ class DynamicSolver:
                                                            for x in (state.q, state.v, state.a, state.acc, state.lam))
 
 
-def _rotated(problem, X, phi):
-    """R X Rᵀ, R the matrix of ``problem.rotate(·, phi)`` on [q; λ] (rows, then columns, pair by pair)."""
-    c, s = np.cos(phi), np.sin(phi)
-    px, py = problem._px, problem._py
-    Y = X.copy()
-    xa, ya = X[px], X[py]
-    Y[px], Y[py] = c * xa - s * ya, s * xa + c * ya
-    xa, ya = Y[:, px], Y[:, py]
-    Y[:, px], Y[:, py] = c * xa - s * ya, s * xa + c * ya
-    return Y
+_NO_INVERSE = np.zeros((0, 0))
 
 
-def _acceleration_term_change(A, F1, v_old, v_new):
-    """Δ(q̇ᵀH q̇ + 2 Ċ_q q̇) of a velocity jump (the ∂²c/∂t² and F'' q parts do not change)."""
-    cq, cl = A.c_quad, A.c_lin
-    quad = 2.0 * cq["coef"] * (v_new[cq["j"]] * v_new[cq["k"]] - v_old[cq["j"]] * v_old[cq["k"]])
-    lin = cl["coef"] * (2.0 * F1[cl["fn"]] * (v_new[cl["j"]] - v_old[cl["j"]]))
-    return np.bincount(np.concatenate([cq["row"], cl["row"]]), np.concatenate([quad, lin]), minlength=A.nc)
+def _frame_angle(problem, q):
+    """problem.frame_angle(q) (the same arctan2 of the same values) without np.real's overhead."""
+    c, s = problem._rot
+    return float(np.arctan2(q[s], q[c])) if c >= 0 else 0.0
+
+
+def _kernels():
+    """fncf_exu.solvers.kernels, imported on first use (as main_system does)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from fncf_exu.solvers import kernels
+        _KERNELS = kernels
+    return _KERNELS
+
+
+_KERNELS = None
+
