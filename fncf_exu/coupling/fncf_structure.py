@@ -85,6 +85,10 @@ class FNCFStructure(ModalBoundary):
         n = max(1, int(np.ceil(t_end / self.dt - 1e-9)))
         settings = fs.time_step_settings(self.dt, n * self.dt)
         settings.timeIntegration.generalizedAlpha.spectralRadius = spectral_radius
+        # the drum turns at Ωh ~ 1e-3 per DEM step, where the projection alone is stable (tools/stability_map.py);
+        # the co-rotational drive's Newton matrix follows θ̇ through the spin-up and would be rebuilt every few
+        # one-step calls: 144 against 75 µs of structure per DEM step (tools/bench_drum.py, 0.3 s)
+        settings.timeIntegration.generalizedAlpha.corotationalDrive = False
         settings.maximumDeflection = 10.0          # the coupling reports deflections; no run-away guard here
         if static_start:
             fs.SolveStatic(mbs, settings)
