@@ -1,7 +1,8 @@
-"""The velocity/acceleration projection of SPEC §10 with the co-rotational driven frame (the default,
-generalizedAlpha.corotationalDrive): the one-step map is stable at any spin below the critical speed, ρ∞ and dt;
-the landed scheme is not, nor is the projection alone at 10 modes and Ωh ≥ 0.5 or for the 3d tilt pair (so the map
-sees each instability), and a free spin keeps its angular velocity."""
+"""The velocity/acceleration projection of SPEC §10 with the co-rotational driven frame (opt-in,
+generalizedAlpha.corotationalDrive; the map tool's "corotational" scheme, which ``project=True`` selects): the
+one-step map is stable at any spin below the critical speed, ρ∞ and dt;
+the landed scheme is not, nor is the projection alone (the default settings) at 10 modes and Ωh ≥ 0.5 or for the
+3d tilt pair (so the map sees each instability), and a free spin keeps its angular velocity."""
 import runpy
 from pathlib import Path
 
@@ -54,7 +55,7 @@ def test_10_modes_large_step_needs_the_corotational_drive(smap, rotor10):
     1.47); in the frame turning at the drive's θ̇ the constraint directions do not turn and the radius is ≤ 1."""
     alone = smap["spectral_radius"](rotor10, "compact", 5000, 0.9, 1e-3, scheme="projection")
     r = smap["spectral_radius"](rotor10, "compact", 5000, 0.9, 1e-3)
-    print(f"\n10 modes, 5000 rpm, dt 1e-3: projection alone r − 1 = {alone - 1:.3e}, default {r - 1:.3e}")
+    print(f"\n10 modes, 5000 rpm, dt 1e-3: projection alone r − 1 = {alone - 1:.3e}, co-rotational {r - 1:.3e}")
     assert alone > 1.3
     assert r <= 1 + 1e-9
 
@@ -69,13 +70,13 @@ def test_corotational_drive_damps_like_scalar_generalized_alpha(smap, rotor10):
         nu = np.sqrt(model.omega[0] ** 2 - (1000 * RPM) ** 2)
         ref = _scalar_pair_modulus(nu, dt, rho)
         got = {}
-        for scheme in ("default", "projection"):
+        for scheme in ("corotational", "projection"):
             solver, problem, state = smap["steady_spin_problem"](model, "compact", 1000, rho, dt, scheme=scheme)
             w = np.linalg.eigvals(smap["one_step_jacobian"](solver, problem, state, dt))
             got[scheme] = np.max(np.abs(w[np.abs(w.imag) > 1e-6]))
-        print(f"\nρ∞ {rho}: |z| − 1 scalar {ref - 1:.4e}, default {got['default'] - 1:.4e}, "
+        print(f"\nρ∞ {rho}: |z| − 1 scalar {ref - 1:.4e}, co-rotational {got['corotational'] - 1:.4e}, "
               f"projection alone {got['projection'] - 1:.4e}")
-        assert abs(got["default"] - ref) <= 1e-3 * (1 - ref)
+        assert abs(got["corotational"] - ref) <= 1e-3 * (1 - ref)
         assert got["projection"] < ref - 0.1 * (1 - ref) or rho < 0.9   # the projection's extra damping shows
 
 

@@ -1,10 +1,10 @@
 """The rotor cases through the multibody core reproduce the landed single-body code (commit in the data file)
 to 1e-10 relative RMS in the probe deflection: undamped, fixed and variable basis, rotor-cyclic 1 s and
 rotor-drum 0.4 s (seed 0; the contact history is stored with the data so every machine replays the same loads),
-with the landed scheme (no velocity/acceleration projection, no co-rotational driven frame); with the projection
-of SPEC §10 alone the fixed-basis runs move by at most 1e-6. The default adds the co-rotational driven frame
-(generalizedAlpha.corotationalDrive), which moves rotor-cyclic by more (strict xfail below, with the figure).
-Data: tools/make_regression_data.py."""
+with the landed scheme (no velocity/acceleration projection); with the projection of SPEC §10 (the default) the
+fixed-basis runs move by at most 1e-6. The opt-in co-rotational driven frame (generalizedAlpha.corotationalDrive)
+moves rotor-cyclic by 3.6e-3 (a different second-order discretisation of the rotation, tests/test_corotational.py)
+and is off in every line here. Data: tools/make_regression_data.py."""
 from pathlib import Path
 
 import numpy as np
@@ -48,10 +48,8 @@ def test_rotor_cases_reproduce_landed_code(rotor50, name, project, tolerance):
     assert err <= tolerance, f"{name}: relative RMS {err:.3e} against the landed code"
 
 
-@pytest.mark.xfail(strict=True, reason="OPEN (issue 10, 'nothing else moves'): the default co-rotational driven "
-                   "frame moves rotor-cyclic by 3.6e-3 relative RMS over 1 s (rotor-drum 1.4e-4): a different "
-                   "second-order discretisation of the rotation, not a fix of a spurious mode")
 def test_default_rotor_cyclic_within_1e_6_of_landed(rotor50):
+    """Issue 10's "nothing else moves": the default settings, as they are, against the landed code."""
     settings = time_step_settings(1e-4, 1.0)
     result = SolveDynamic(rotor_cyclic_system(rotor50), settings)
     probe = result.arrays()["sensor_values"][:, 0, :][EVERY - 1::EVERY]

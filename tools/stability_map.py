@@ -6,11 +6,12 @@ coordinate, and is rotated back into the moving frame (dG = R(−Ωh) dF), where
 fixed point. The base point is the closed-form steady spin, δ = ω²(Ω² − ω²)⁻¹ΦᵀMX, with consistent
 velocities and accelerations. A radius > 1 means exponential growth of the discrete solution.
 
-Schemes: "landed" (plain index-3), "projection" (the velocity/acceleration projection, W = 0), "default"
-(the projection and generalizedAlpha.corotationalDrive: each step in the frame turning at the drive's θ̇).
+Schemes: "landed" (plain index-3), "projection" (the velocity/acceleration projection, W = 0: the default
+settings), "corotational" (the projection and generalizedAlpha.corotationalDrive: each step in the frame turning
+at the drive's θ̇).
 
     python tools/stability_map.py [--quick] [--modes 1 10] [--forms compact 3d]
-                                  [--schemes landed projection default] [--readme]   # also benchmarks/stability_map.png
+                                  [--schemes landed projection corotational] [--readme]   # also benchmarks/stability_map.png
 
 Writes out/stability_map.{csv,png} (the PNG: max radius over the modes and forms, against spin and
 ρ∞, one panel per dt, one row per scheme).
@@ -28,7 +29,7 @@ sys.path.insert(0, str(ROOT))
 from fncf_exu.items.ramp_drive import ConstantSpin  # noqa: E402
 
 RPM = 2 * np.pi / 60
-SCHEMES = {"landed": (False, False), "projection": (True, False), "default": (True, True)}
+SCHEMES = {"landed": (False, False), "projection": (True, False), "corotational": (True, True)}
 
 
 def _rho_derivatives(spec, theta):
@@ -40,9 +41,10 @@ def _rho_derivatives(spec, theta):
 
 
 def _scheme(scheme, project):
-    """(projection, co-rotational drive) of a scheme name; ``project`` (old keyword) False alone means landed."""
+    """(projection, co-rotational drive) of a scheme name; ``project`` (old keyword) alone: True the
+    co-rotational scheme, False the landed one."""
     if scheme is None:
-        scheme = "default" if project else "landed"
+        scheme = "corotational" if project else "landed"
     return SCHEMES[scheme]
 
 

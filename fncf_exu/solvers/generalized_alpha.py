@@ -70,8 +70,11 @@ class GeneralizedAlphaSettings:
     # The same for a driven frame (one PrescribedRotation), W = the drive's θ̇ at the step's end: the Newmark/α
     # relations are then exact for the prescribed rigid rotation and the constraint directions do not turn in that
     # frame (SPEC §10: no coupling of the spurious mode), so the map is stable without the projection's extra damping.
-    # False: the landed driven step (W = 0).
-    corotationalDrive: bool = True
+    # Off by default: it is a different second-order discretisation of the rotation and moves rotor-cyclic by
+    # 3.6e-3 relative RMS (as far from the converged solution as the landed step), and the in-kernel variable basis
+    # keeps a W = 0 Newton matrix under it (drum replay: 2.86× instead of 1.76× a fixed basis's step). Switch it on
+    # for Ωh ≳ 0.3 or the 3d form at ρ∞ near 1 (tools/stability_map.py: the projection alone grows there).
+    corotationalDrive: bool = False
 
     def validate(self):
         self.coefficients()

@@ -359,10 +359,9 @@ def test_1000rpm_vs_exudyn_ffrf_converges_in_dt_over_1s(model50, exudyn):
 
 
 def _spin_settings(dt, t_end, rho, project=True):
-    """project=False: the landed index-3 scheme (no projection, no co-rotational driven frame)."""
+    """The default scheme (the projection); project=False: the landed index-3 scheme."""
     s = settings_for(dt, t_end, rho=rho)
     s.timeIntegration.generalizedAlpha.projectVelocityAcceleration = project
-    s.timeIntegration.generalizedAlpha.corotationalDrive = project
     return s
 
 
@@ -435,9 +434,6 @@ def test_10000rpm_steady_deflection_matches_closed_form_and_exudyn(model50, exud
           f"(Exudyn vs closed form {np.linalg.norm(exu - pred) / np.linalg.norm(pred):.2e})")
     assert vs_closed <= 2e-3
     assert vs_exudyn <= 2e-3
-    # the co-rotational driven frame (default) makes the steady spin a fixed point of the step: 7e-11 measured,
-    # where the landed frame's Newmark error on the rotation left 9.7e-4
-    assert vs_closed <= 1e-8
 
 
 # ---- 5. impulsive loads -----------------------------------------------------------------------
