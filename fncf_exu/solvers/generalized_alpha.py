@@ -72,7 +72,7 @@ class GeneralizedAlphaSettings:
     # frame (SPEC §10: no coupling of the spurious mode), so the map is stable without the projection's extra damping.
     # Off by default: it is a different second-order discretisation of the rotation and moves rotor-cyclic by
     # 3.6e-3 relative RMS (as far from the converged solution as the landed step), and the in-kernel variable basis
-    # keeps a W = 0 Newton matrix under it (drum replay: 2.86× instead of 1.76× a fixed basis's step). Switch it on
+    # keeps a W = 0 Newton matrix under it (rotor-cyclic: 3.38 against 2.48 Newton iterations per step). Switch it on
     # for Ωh ≳ 0.3 or the 3d form at ρ∞ near 1 (tools/stability_map.py: the projection alone grows there).
     corotationalDrive: bool = False
 
