@@ -45,7 +45,7 @@ def test_direct_projection_matches_exact(name):
         g = np.empty(nc)
         g_before = np.empty(nc)
         kernels._level_rows(0, q, v, v, F, F1, F2, P, g_before)
-        pw = kernels.projection_work(nq, nc, pconst)
+        pw = kernels.projection_work(nq, nc, pconst, P)
         kernels.projection_factor(q, F, P, pconst, pw)
         for level in range(2):
             kernels._project_level_direct(v if level == 0 else a, lam, level, q, v, F, F1, F2, P, pconst, pw, True,

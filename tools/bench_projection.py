@@ -78,7 +78,7 @@ def compiled_projection(solver, problem, t1, q, v, a, acc, lam, c_acc, sweeps):
                                            True, acc, c_acc, g, d, y, 8 + sweeps, pconst, np.empty(2 * nq + nc))
         return
     if problem._rot[0] < 0:
-        pw = kernels.projection_work(nq, nc, pconst)
+        pw = kernels.projection_work(nq, nc, pconst, P)
         kernels.projection_factor(q, F, P, pconst, pw)
         for level in range(2):
             kernels._project_level_direct(v if level == 0 else a, lam, level, q, v, F, F1, F2, P, pconst, pw, True,

@@ -593,9 +593,10 @@ def _project_level_refined(x, lam, g_of, q, v, F, F1, F2, P, Ainv, A_work, with_
 
 
 @njit(cache=True)
-def projection_work(nq, nc, pconst):
-    """Work of :func:`projection_factor` / :func:`_project_level_direct`: (W, Wᵀ, S, pivots, r_of, y); r_of maps
-    a q position to its row of M_RR⁻¹, a massless one Z[a] to −2 − a."""
+def projection_work(nq, nc, pconst, P):
+    """Work of :func:`projection_factor` / :func:`_project_level_direct`: (W, Wᵀ, S, pivots, r_of, y, C_q's terms
+    as (row, r_of of the column, value)); r_of maps a q position to its row of M_RR⁻¹, a massless one Z[a] to
+    −2 − a. A bilinear term of c_q gives two terms of C_q (one per factor), a linear one one."""
     state, Minv, R, Z = pconst
     nr, nz = (R.size, Z.size) if state[0] > 0.0 else (0, 0)
     m = nz + nc
@@ -604,8 +605,18 @@ def projection_work(nq, nc, pconst):
         r_of[R[a]] = a
     for a in range(nz):
         r_of[Z[a]] = -2 - a
+    cq_row, cq_j, cq_k, cl_row, cl_j = P[7], P[8], P[9], P[11], P[12]
+    nquad = cq_row.size if nr > 0 else 0
+    nlin = cl_row.size if nr > 0 else 0
+    t_row = np.empty(2 * nquad + nlin, dtype=np.int64)
+    t_b = np.empty(2 * nquad + nlin, dtype=np.int64)
+    for u in range(nquad):
+        t_row[2 * u], t_b[2 * u] = cq_row[u], r_of[cq_j[u]]
+        t_row[2 * u + 1], t_b[2 * u + 1] = cq_row[u], r_of[cq_k[u]]
+    for u in range(nlin):
+        t_row[2 * nquad + u], t_b[2 * nquad + u] = cl_row[u], r_of[cl_j[u]]
     return (np.zeros((nr, nc)), np.zeros((nc, nr)), np.zeros((m, m)), np.zeros(m, dtype=np.int64), r_of,
-            np.zeros(m))
+            np.zeros(m), t_row, t_b, np.zeros(2 * nquad + nlin))
 
 
 @njit(cache=True)
@@ -662,23 +673,19 @@ def projection_factor(q, F, P, pconst, pw):
     Loops written out: a call per term costs more than its work (numba passes and reference-counts every
     array of a call: 13 → 0.5 µs for W on pendulum-flexible)."""
     state, Minv, R, Z = pconst
-    W, Wt, S, piv, r_of, y = pw
-    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
-    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    W, Wt, S, piv, r_of, y, t_row, t_b, t_c = pw
+    cq_j, cq_k, cq_coef = P[8], P[9], P[10]
+    cl_coef, cl_fn = P[13], P[14]
     nc, nr, nz = W.shape[1], R.size, Z.size
-    nquad = cq_row.size
+    nquad = cq_j.size
+    for u in range(nquad):             # the terms' values at q: ∂(coef q_j q_k)/∂q_j = coef q_k, and /∂q_k
+        t_c[2 * u] = cq_coef[u] * q[cq_k[u]]
+        t_c[2 * u + 1] = cq_coef[u] * q[cq_j[u]]
+    for u in range(t_c.size - 2 * nquad):
+        t_c[2 * nquad + u] = cl_coef[u] * F[cl_fn[u]]
     Wt[:, :] = 0.0                     # Wᵀ[r] += C[r, j] M_RR⁻¹[j]: rows of the symmetric M_RR⁻¹, contiguous
-    for t in range(2 * nquad + cl_row.size):
-        if t < 2 * nquad:
-            u = t >> 1
-            row = cq_row[u]
-            j, k = (cq_j[u], cq_k[u]) if (t & 1) == 0 else (cq_k[u], cq_j[u])
-            c = cq_coef[u] * q[k]
-        else:
-            u = t - 2 * nquad
-            row, j = cl_row[u], cl_j[u]
-            c = cl_coef[u] * F[cl_fn[u]]
-        b = r_of[j]
+    for t in range(t_c.size):
+        b, row, c = t_b[t], t_row[t], t_c[t]
         if b >= 0:
             for a in range(nr):
                 Wt[row, a] += c * Minv[b, a]
@@ -686,17 +693,8 @@ def projection_factor(q, F, P, pconst, pw):
         for k in range(nc):
             W[a, k] = Wt[k, a]
     S[:, :] = 0.0                      # S[nz + r, nz:] −= C[r, j] W[j]; C_Z into its two blocks
-    for t in range(2 * nquad + cl_row.size):
-        if t < 2 * nquad:
-            u = t >> 1
-            row = cq_row[u]
-            j, k = (cq_j[u], cq_k[u]) if (t & 1) == 0 else (cq_k[u], cq_j[u])
-            c = cq_coef[u] * q[k]
-        else:
-            u = t - 2 * nquad
-            row, j = cl_row[u], cl_j[u]
-            c = cl_coef[u] * F[cl_fn[u]]
-        b = r_of[j]
+    for t in range(t_c.size):
+        b, row, c = t_b[t], t_row[t], t_c[t]
         if b >= 0:
             for k in range(nc):
                 S[nz + row, nz + k] -= c * W[b, k]
@@ -712,7 +710,7 @@ def _project_level_direct(x, lam, g_of, q, v, F, F1, F2, P, pconst, pw, with_lam
     :func:`projection_factor`: S [Δx_Z; μ] = [0; −g], Δx_R = −W μ; at the acceleration level μ corrects λ
     and acc follows q̈."""
     state, Minv, R, Z = pconst
-    W, Wt, S, piv, r_of, y = pw
+    W, Wt, S, piv, r_of, y = pw[:6]
     nq, nc = x.size, g.size
     gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
     if gmax <= 1e-15 * xmax:
@@ -1142,7 +1140,8 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     d2_work = np.empty(nq + nc)
     w_work = np.empty(2 * nq + nc)
     A_work = np.empty((nq + nc, nq + nc)) if refine else np.empty((0, 0))
-    pw = projection_work(nq, nc, pconst) if (project and ints[0] < 0 and not refine) else projection_work(0, 0, pconst)
+    pw = (projection_work(nq, nc, pconst, P) if (project and ints[0] < 0 and not refine)
+          else projection_work(0, 0, pconst, P))
     z_work = np.empty(r * frame_pos.size)
     f_work = np.empty(m)
     p_work = np.empty(m)
