@@ -1,5 +1,7 @@
 """ModalModel from Exudyn's FEMinterface (Abaqus import), Craig–Bampton Ritz step, bad input,
 and Exudyn's own FFRF test model (TestModels/objectFFRFreducedOrderTest.py) run by us."""
+import re
+
 import numpy as np
 import pytest
 import scipy.linalg as la
@@ -118,8 +120,11 @@ def test_asymmetric_matrix(fem):
 
 def test_modes_not_mass_normalised(fem):
     fem.modeBasis["matrix"] = fem.modeBasis["matrix"] * 1.5
-    with pytest.raises(FEModelError, match=r"not mass-normalised: \(ΦᵀMΦ\)\[(\d), \1\] = 2\.25"):
+    with pytest.raises(FEModelError, match=r"not mass-normalised: \(ΦᵀMΦ\)\[(\d), \1\] = ([0-9.e+-]+)") as err:
         ModalModel.FromFEMinterface(fem)
+    # the eigensolver's round-off differs between machines: the value, not its last digits
+    value = float(re.search(r"\] = ([0-9.e+-]+)", str(err.value)).group(1))
+    assert value == pytest.approx(2.25, rel=1e-9)
 
 
 def test_basis_with_rigid_body_modes(fem):

@@ -484,7 +484,7 @@ def check_modal_model(model):
     dev = np.abs(Gm - np.eye(Gm.shape[0]))
     if dev.max() > _MASS_NORMAL_TOL:
         i, j = np.unravel_index(np.argmax(dev), dev.shape)
-        raise FEModelError(f"modes are not mass-normalised: (ΦᵀMΦ)[{i}, {j}] = {float(Gm[i, j])!r} "
+        raise FEModelError(f"modes are not mass-normalised: (ΦᵀMΦ)[{i}, {j}] = {float(Gm[i, j]):.10g} "
                            f"(expected {float(i == j)})")
     Gk = Phi.T @ (model.stiffness @ Phi)
     scale = max(float(np.max(omega ** 2)), float(np.abs(Gk).max()), 1e-300)
