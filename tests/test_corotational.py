@@ -151,6 +151,7 @@ def _driven(model, drive, dt, t_end, corot, engine="numba", loads=None):
     s = fs.time_step_settings(dt, t_end)
     s.engine = engine
     s.timeIntegration.generalizedAlpha.corotationalDrive = corot
+    s.timeIntegration.generalizedAlpha.corotationalDriveThreshold = 0.0     # corot: at every spin, 100 rpm too
     s.timeIntegration.newton.relativeTolerance = 1e-12
     r = fs.SolveDynamic(mbs, s)
     return r.arrays()["sensor_values"][:, 0, :], np.concatenate([r.rec_q[-1], r.delta[-1]])

@@ -1,8 +1,9 @@
-"""The velocity/acceleration projection of SPEC §10 with the co-rotational driven frame (opt-in,
-generalizedAlpha.corotationalDrive; the map tool's "corotational" scheme, which ``project=True`` selects): the
-one-step map is stable at any spin below the critical speed, ρ∞ and dt;
-the landed scheme is not, nor is the projection alone (the default settings) at 10 modes and Ωh ≥ 0.5 or for the
-3d tilt pair (so the map sees each instability), and a free spin keeps its angular velocity."""
+"""The velocity/acceleration projection of SPEC §10 and the co-rotational driven frame
+(generalizedAlpha.corotationalDrive, from |θ̇|h ≥ corotationalDriveThreshold = 2e-3 on): with the default settings
+(the map tool's "default" scheme) the one-step map is stable at any spin below the critical speed, ρ∞ and dt;
+the landed scheme is not, nor is the projection alone at 10 modes and Ωh ≥ 0.5 or for the 3d tilt pair (its
+growth 0.042 (Ωh)³ per step is why the threshold sits at 2e-3), so the map sees each instability; and a free spin
+keeps its angular velocity."""
 import runpy
 from pathlib import Path
 
@@ -44,7 +45,7 @@ def test_projected_map_stable_compact(smap, rotor10, modes):
     worst = 0.0
     for dt, rpm in GRID[modes]:
         for rho in (0.0, 0.5, 0.9, 0.99, 1.0):
-            r = smap["spectral_radius"](model, "compact", rpm, rho, dt)
+            r = smap["spectral_radius"](model, "compact", rpm, rho, dt, scheme="default")
             worst = max(worst, r)
             assert r <= 1 + 1e-9, (rpm, rho, dt, r)
     print(f"\ncompact, {modes} modes: max radius − 1 = {worst - 1:.3e}")
@@ -54,10 +55,27 @@ def test_10_modes_large_step_needs_the_corotational_drive(smap, rotor10):
     """10 modes, dt 1e-3, 5000 rpm (Ωh 0.52), ρ∞ 0.9: the projection alone has radius 1.31 (the landed scheme
     1.47); in the frame turning at the drive's θ̇ the constraint directions do not turn and the radius is ≤ 1."""
     alone = smap["spectral_radius"](rotor10, "compact", 5000, 0.9, 1e-3, scheme="projection")
-    r = smap["spectral_radius"](rotor10, "compact", 5000, 0.9, 1e-3)
+    r = smap["spectral_radius"](rotor10, "compact", 5000, 0.9, 1e-3, scheme="default")
     print(f"\n10 modes, 5000 rpm, dt 1e-3: projection alone r − 1 = {alone - 1:.3e}, co-rotational {r - 1:.3e}")
     assert alone > 1.3
     assert r <= 1 + 1e-9
+
+
+@pytest.mark.parametrize("rpm, dt, expected", [(100, 1e-4, "projection"), (190, 1e-4, "projection"),
+                                                (192, 1e-4, "corotational"), (1000, 2.5e-5, "corotational")])
+def test_default_takes_the_corotational_step_from_the_threshold_on(smap, rotor10, rpm, dt, expected):
+    """The default settings step bit for bit like the projection alone below |θ̇|h = 2e-3 (Ωh 1.99e-3 at 190 rpm)
+    and like the co-rotational scheme from it on (2.01e-3 at 192 rpm), and the two differ there."""
+    from fncf_exu.solvers.generalized_alpha import State
+    model = rotor10.truncated(1)
+    out = {}
+    for scheme in ("default", "projection", "corotational"):
+        solver, problem, state = smap["steady_spin_problem"](model, "compact", rpm, 0.9, dt, scheme=scheme)
+        kick = State(0.0, state.q, state.v * (1 + 1e-3), state.a, state.acc, state.lam)   # off the fixed point
+        out[scheme] = solver.step(problem, kick, dt, t1=dt).v
+    other = "corotational" if expected == "projection" else "projection"
+    assert np.array_equal(out["default"], out[expected])
+    assert not np.allclose(out["default"], out[other], rtol=0, atol=1e-14 * np.abs(out[other]).max())
 
 
 def test_corotational_drive_damps_like_scalar_generalized_alpha(smap, rotor10):
@@ -116,8 +134,8 @@ def test_projected_map_3d_stable(smap, rotor10):
     alone = smap["spectral_radius_3d_split"](model, 1000, 0.99, 1e-4, scheme="projection")[1]
     assert alone > 1 + 1e-8
     for rpm, rho, dt in ((1000, 0.99, 1e-4), (8000, 0.9, 1e-4), (1000, 1.0, 1e-4), (15000, 0.5, 1e-3),
-                         (5000, 0.9, 1e-3), (1000, 0.9, 2.5e-5)):
-        inplane, tilt = smap["spectral_radius_3d_split"](model, rpm, rho, dt)
+                         (5000, 0.9, 1e-3), (1000, 0.9, 2.5e-5), (100, 0.99, 1e-4), (500, 1.0, 2.5e-5)):
+        inplane, tilt = smap["spectral_radius_3d_split"](model, rpm, rho, dt, scheme="default")
         print(f"\n3d {rpm} rpm ρ∞ {rho} dt {dt:g}: in-plane r − 1 = {inplane - 1:.2e}, tilt r − 1 = {tilt - 1:.2e}")
         assert inplane <= 1 + 1e-9
         assert tilt <= 1 + 1e-9
@@ -126,7 +144,7 @@ def test_projected_map_3d_stable(smap, rotor10):
 @pytest.mark.slow
 def test_projected_map_3d_10_modes_large_step(smap, rotor10):
     """3d form, 10 modes, dt 1e-3, 5000 rpm (Ωh 0.52), ρ∞ 0.9: the whole map (in-plane and tilt) is stable."""
-    r = smap["spectral_radius"](rotor10, "3d", 5000, 0.9, 1e-3)
+    r = smap["spectral_radius"](rotor10, "3d", 5000, 0.9, 1e-3, scheme="default")
     print(f"\n3d, 10 modes, 5000 rpm, dt 1e-3: r − 1 = {r - 1:.3e}")
     assert r <= 1 + 1e-9
 

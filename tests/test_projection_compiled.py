@@ -33,11 +33,16 @@ def test_split_reproduces_columns(loaded_states):
     Pc, _, split = solver.projection_columns(problem, states[0].t, states[0].q)
     nq, nc = problem.nq, problem.nc
     rng = np.random.default_rng(1)
-    g, d, work = rng.standard_normal(nc), np.empty(nq + nc), np.empty(nq + nc)
+    g, d, work = rng.standard_normal(nc), np.empty(nq + nc), np.empty(2 * (nq + 2 * nc))
     for q_only, rows in ((True, nq), (False, nq + nc)):
         kernels._apply_columns(split, g, d[:rows], work, q_only)
         ref = Pc[:rows] @ g
         assert np.max(np.abs(d[:rows] - ref)) <= 1e-14 * np.max(np.abs(ref))
+    g2 = rng.standard_normal((2, nc))
+    lam_rows = np.empty((2, nc))
+    kernels._lam_block(split, g2, lam_rows, work, nq)
+    ref = g2 @ Pc[nq:].T
+    assert np.max(np.abs(lam_rows - ref)) <= 1e-14 * np.max(np.abs(ref))
     assert split[0].size + split[6].size < Pc.size   # no entry twice, round-off entries dropped
 
 

@@ -112,9 +112,19 @@ def cyclic_part(args, log):
     m_best = best_fixed(case, vs_ref, err_var, errors)
     m_mean = max(1, int(round(variable["mean_active"])))
     errors.setdefault(m_mean, vs_ref(case.run(m_mean)))
+    coarse = {}
+    for thr in args.cyclic_thresholds:        # a coarser threshold that still keeps 1 %: the fair speed
+        if thr != DEFAULT_THRESHOLD_REL:
+            r = case.run(50, default_basis(threshold_rel=thr))
+            coarse[thr] = {"error_vs_reference": vs_ref(r), "mean_active": r["mean_active"]}
     runs = {"variable": (50, default_basis), "fixed 50": (50, None), f"fixed {m_mean} (m′)": (m_mean, None)}
     if m_best is not None and m_best != m_mean:
         runs[f"fixed {m_best} (best)"] = (m_best, None)
+    for thr in coarse:
+        runs[f"variable {thr:g}"] = (50, lambda thr=thr: default_basis(threshold_rel=thr))
+    m_1pc = best_fixed(case, vs_ref, 0.01, errors)
+    if m_1pc is not None and f"fixed {m_1pc} (m′)" not in runs and f"fixed {m_1pc} (best)" not in runs:
+        runs[f"fixed {m_1pc} (1 %)"] = (m_1pc, None)
     log(f"rotor-cyclic, ζ={zeta}, {args.initial_state} start: variable {variable['mean_active']:.2f} modes, error "
         f"{err_var:.3e} vs reference; best fixed {m_best}")
     medians, ratios, walls = alternate(case, runs, args.repeats, log)
@@ -130,7 +140,8 @@ def cyclic_part(args, log):
            "set_inverse_fresh": variable["info"].get("set_inverse_fresh"),
            "fixed_errors_vs_reference": {int(k): v for k, v in sorted(errors.items())}, "best_fixed": m_best,
            "m_mean": m_mean, "wall_median_s": medians, "ratio_to_variable_median": ratios, "walls": walls,
-           "best_fixed_key": best_key}
+           "best_fixed_key": best_key, "coarser_thresholds": {f"{k:g}": v for k, v in coarse.items()},
+           "fewest_fixed_at_1pc": m_1pc}
     return out, case, reference, fixed50
 
 
@@ -220,6 +231,9 @@ def main(argv=None):
     p.add_argument("--drum-t-end", type=float, default=0.5)
     p.add_argument("--spheres", type=int, nargs="*", default=None,
                    help="rotor-drum sphere counts (default 72 and 8; --quick: 72; none: skip)")
+    p.add_argument("--cyclic-thresholds", type=float, nargs="*", default=[DEFAULT_THRESHOLD_REL, 7e-3],
+                   help="rotor-cyclic: variable-basis thresholds timed beside the default (7e-3: the coarsest of "
+                        "1e-3…1e-2 that keeps 1 %% against the reference, 0.91 %% when measured)")
     p.add_argument("--drum-thresholds", type=float, nargs="*", default=[DEFAULT_THRESHOLD_REL, 1e-2])
     p.add_argument("--no-sweep", action="store_true")
     p.add_argument("--no-cyclic", action="store_true", help="only the rotor-drum part (no cyclic, no sweep)")
@@ -274,21 +288,31 @@ def _speed_lines(d, label_err):
     return lines
 
 
+def _coarser_lines(d, err_key, against):
+    """The coarser thresholds' speed (median of the per-repeat ratios to fixed 50) and the fewest lowest modes
+    within 1 %."""
+    lines = []
+    for thr, c in d.get("coarser_thresholds", {}).items():
+        key = f"variable {float(thr):g}"
+        walls = d["walls"]
+        ratio = statistics.median(f / v for f, v in zip(walls["fixed 50"], walls[key]))
+        lines.append(f"- variable at threshold_rel {thr}: {c['mean_active']:.2f} modes, error {c[err_key]:.3e}, "
+                     f"{d['wall_median_s'][key]:.3f} s: **{ratio:.2f}× faster than fixed 50**.")
+    if d.get("fewest_fixed_at_1pc") is not None:
+        m = d["fewest_fixed_at_1pc"]
+        errors = d.get("fixed_errors_vs_fixed50", d.get("fixed_errors_vs_reference"))
+        key = next(k for k in d["wall_median_s"] if k.startswith(f"fixed {m} "))
+        lines.append(f"- fewest lowest modes within 1 % of {against}: {m} ({errors[m]:.2e}), "
+                     f"{d['wall_median_s'][key]:.3f} s.")
+    return lines
+
+
 def _drum_lines(d):
     lines = [f"**{d['scenario']}**, dt = {d['dt']:g} s, t_end = {d['t_end']:g} s, ζ = {d['damping_ratio']:g}, "
              f"rotor contacts in {100 * d['contact_fraction']:.0f} % of the steps; errors against the fixed 50 "
              f"modes at the same dt:"]
     lines += _speed_lines(d, "variable_error_vs_fixed50")
-    for thr, c in d.get("coarser_thresholds", {}).items():
-        key = f"variable {float(thr):g}"
-        lines.append(f"- variable at threshold_rel {thr}: {c['mean_active']:.2f} modes, error "
-                     f"{c['error_vs_fixed50']:.3e}, {d['wall_median_s'][key]:.3f} s: "
-                     f"{d['wall_median_s']['fixed 50'] / d['wall_median_s'][key]:.2f}× faster than fixed 50.")
-    if d.get("fewest_fixed_at_1pc") is not None:
-        m = d["fewest_fixed_at_1pc"]
-        key = next(k for k in d["wall_median_s"] if k.startswith(f"fixed {m} "))
-        lines.append(f"- fewest lowest modes within 1 % of fixed 50: {m} ({d['fixed_errors_vs_fixed50'][m]:.2e}), "
-                     f"{d['wall_median_s'][key]:.3f} s.")
+    lines += _coarser_lines(d, "error_vs_fixed50", "fixed 50")
     lines += ["", "fixed lowest-mode bases, error against fixed 50: " +
               ", ".join(f"{m}: {e:.2e}" for m, e in d["fixed_errors_vs_fixed50"].items()), ""]
     return "\n".join(lines)
@@ -304,6 +328,7 @@ def _markdown(data, args):
              f"fixed 50 modes at this dt are {c['fixed50_error_vs_reference']:.3e} from it, the variable basis "
              f"{c['variable_error_vs_fixed50']:.3e} from the fixed 50 at the same dt.", ""]
     lines += _speed_lines(c, "variable_error_vs_reference")
+    lines += _coarser_lines(c, "error_vs_reference", "the reference")
     lines += ["", "fixed lowest-mode bases, error against the reference: " +
               ", ".join(f"{m}: {e:.2e}" for m, e in c["fixed_errors_vs_reference"].items()), ""]
     lines += [_drum_lines(d) for d in data["drum"]]

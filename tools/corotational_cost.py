@@ -58,6 +58,7 @@ def run_driven(model, corot, rpm=None, rho=0.9, dt=1e-4, t_end=1.0):
     s = fs.time_step_settings(dt, t_end)
     s.timeIntegration.generalizedAlpha.spectralRadius = rho
     s.timeIntegration.generalizedAlpha.corotationalDrive = corot
+    s.timeIntegration.generalizedAlpha.corotationalDriveThreshold = 0.0    # at every spin: the scheme's own cost
     cpu = time.process_time()
     result = fs.SolveDynamic(mbs, s)
     cpu = time.process_time() - cpu            # the run's CPU time (set-up included): steadier on a shared machine

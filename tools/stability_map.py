@@ -6,12 +6,13 @@ coordinate, and is rotated back into the moving frame (dG = R(−Ωh) dF), where
 fixed point. The base point is the closed-form steady spin, δ = ω²(Ω² − ω²)⁻¹ΦᵀMX, with consistent
 velocities and accelerations. A radius > 1 means exponential growth of the discrete solution.
 
-Schemes: "landed" (plain index-3), "projection" (the velocity/acceleration projection, W = 0: the default
-settings), "corotational" (the projection and generalizedAlpha.corotationalDrive: each step in the frame turning
-at the drive's θ̇).
+Schemes: "landed" (plain index-3), "projection" (the velocity/acceleration projection alone, W = 0),
+"corotational" (the projection and generalizedAlpha.corotationalDrive at every spin: each step in the frame
+turning at the drive's θ̇), "default" (the package's settings: the co-rotational step from
+|θ̇|h ≥ generalizedAlpha.corotationalDriveThreshold = 2e-3 on, the projection alone below).
 
     python tools/stability_map.py [--quick] [--modes 1 10] [--forms compact 3d]
-                                  [--schemes landed projection corotational] [--readme]   # also benchmarks/stability_map.png
+                                  [--schemes landed projection corotational default] [--readme]   # also benchmarks/stability_map.png
 
 Writes out/stability_map.{csv,png} (the PNG: max radius over the modes and forms, against spin and
 ρ∞, one panel per dt, one row per scheme).
@@ -29,7 +30,12 @@ sys.path.insert(0, str(ROOT))
 from fncf_exu.items.ramp_drive import ConstantSpin  # noqa: E402
 
 RPM = 2 * np.pi / 60
-SCHEMES = {"landed": (False, False), "projection": (True, False), "corotational": (True, True)}
+SCHEMES = {   # generalizedAlpha settings of each scheme; "default": the package's defaults
+    "landed": dict(projectVelocityAcceleration=False, corotationalDrive=False),
+    "projection": dict(projectVelocityAcceleration=True, corotationalDrive=False),
+    "corotational": dict(projectVelocityAcceleration=True, corotationalDrive=True, corotationalDriveThreshold=0.0),
+    "default": {},
+}
 
 
 def _rho_derivatives(spec, theta):
@@ -41,7 +47,7 @@ def _rho_derivatives(spec, theta):
 
 
 def _scheme(scheme, project):
-    """(projection, co-rotational drive) of a scheme name; ``project`` (old keyword) alone: True the
+    """The generalizedAlpha settings of a scheme name; ``project`` (old keyword) alone: True the
     co-rotational scheme, False the landed one."""
     if scheme is None:
         scheme = "corotational" if project else "landed"
@@ -68,9 +74,7 @@ def steady_spin_problem(model, form, rpm, rho_inf, dt, project=True, scheme=None
     q[lay.delta] = delta
     for x, r in ((q, rho), (v, omega * rho_d), (a, omega ** 2 * rho_dd)):
         x[lay.gamma] = np.outer(delta, r).ravel()
-    project, corot = _scheme(scheme, project)
-    alpha = GeneralizedAlphaSettings(spectralRadius=rho_inf, projectVelocityAcceleration=project,
-                                     corotationalDrive=corot)
+    alpha = GeneralizedAlphaSettings(spectralRadius=rho_inf, **_scheme(scheme, project))
     newton = NewtonSettings(relativeTolerance=1e-13, useModifiedNewton=False, maxIterations=40)
     solver = GeneralizedAlpha(alpha, newton, engine="numpy")
     state = solver.initial_state(problem, 0.0, q, v)

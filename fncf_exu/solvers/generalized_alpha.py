@@ -69,15 +69,22 @@ class GeneralizedAlphaSettings:
     corotationalFrame: bool = True
     # The same for a driven frame (one PrescribedRotation), W = the drive's θ̇ at the step's end: the Newmark/α
     # relations are then exact for the prescribed rigid rotation and the constraint directions do not turn in that
-    # frame (SPEC §10: no coupling of the spurious mode), so the map is stable without the projection's extra damping.
-    # Off by default: it is a different second-order discretisation of the rotation and moves rotor-cyclic by
-    # 3.6e-3 relative RMS (as far from the converged solution as the landed step), and the in-kernel variable basis
-    # keeps a W = 0 Newton matrix under it (rotor-cyclic: 3.38 against 2.48 Newton iterations per step). Switch it on
-    # for Ωh ≳ 0.3 or the 3d form at ρ∞ near 1 (tools/stability_map.py: the projection alone grows there).
-    corotationalDrive: bool = False
+    # frame (SPEC §10: no coupling of the spurious mode). It is a different second-order discretisation of the
+    # rotation, so it is used only where the projection alone falls short: from |θ̇|h ≥ corotationalDriveThreshold
+    # (rad per step) on. Below it the step keeps W = 0 (the landed relations with the projection): there the
+    # projection alone leaves the 3d form's tilt pair a growth of 0.042 (Ωh)³ per step (≤ 3.4e-10 below 2e-3,
+    # tools/stability_map.py), and rotor-cyclic (Ωh ≤ 1.05e-3) stays as it was; above it the projection alone
+    # grows by up to 0.36 per step (compact, 10 modes, dt 1e-3, ≥ 5000 rpm). 0: always; False: never.
+    corotationalDrive: bool = True
+    corotationalDriveThreshold: float = 2e-3
 
     def validate(self):
         self.coefficients()
+        thr = self.corotationalDriveThreshold
+        if not (isinstance(thr, (int, float, np.floating, np.integer)) and not isinstance(thr, bool)
+                and np.isfinite(thr) and thr >= 0):
+            raise SettingsError(f"generalizedAlpha.corotationalDriveThreshold must be finite and >= 0 (rad per step), "
+                                f"got {thr!r}")
         sweeps = self.projectionRefinementSweeps
         if not (isinstance(sweeps, (int, np.integer)) and 0 <= sweeps <= 10):
             raise SettingsError(f"generalizedAlpha.projectionRefinementSweeps must be an integer in [0, 10], "
@@ -170,7 +177,7 @@ class GeneralizedAlpha:
         beta_p = (1 - am) / (bt * h * h * (1 - af))        # ∂a/∂q along the step
         gamma_p = gm / (bt * h)                             # ∂v/∂q
         c_acc = (1 - af) / (1 - am)
-        W = self.corotational_rate(problem, state, t1)
+        W = self.corotational_rate(problem, state, t1, h)
         if W != 0.0:
             q_base, v_base, acc_base, a = self._corotational_bases(problem, state, h, W)
         else:
@@ -260,10 +267,10 @@ class GeneralizedAlpha:
         return State(t1, q, v, a, acc, lam, residual)
 
     # ---- the co-rotational step (SPEC §10 free spin) ------------------------------------------------------
-    def corotational_rate(self, problem, state, t1=None):
+    def corotational_rate(self, problem, state, t1=None, h=None):
         """W: the free frame's spin at the step start, a driven frame's θ̇(t1) (0: the landed scheme)."""
         if self.alpha_settings.corotationalDrive and getattr(problem, "driven_frame", False) and t1 is not None:
-            return problem.drive_rate(t1)
+            return self.driven_rate(problem.drive_rate(t1), h)
         if not (self.alpha_settings.corotationalFrame and getattr(problem, "free_frame", False)):
             return 0.0
         c, s = problem._rot
@@ -271,6 +278,19 @@ class GeneralizedAlpha:
             return 0.0
         q, v = state.q, state.v
         return (q[c] * v[s] - q[s] * v[c]) / (q[c] * q[c] + q[s] * q[s])
+
+    def driven_rate(self, W, h):
+        """The driven frame's W as a step uses it: θ̇, or 0 below corotationalDriveThreshold (kernels.integrate
+        applies the same rule)."""
+        return W if h is None or abs(W) * h >= self.alpha_settings.corotationalDriveThreshold else 0.0
+
+    def kernel_floats(self, h, frame0, converged_constraints):
+        """The floats of kernels.newton_step / kernels.integrate (see there)."""
+        nt = self.newton
+        return np.array([h, (1 - self.alpha_f) / (1 - self.alpha_m), self.beta, self.beta_prime(h), self.gamma,
+                         frame0, nt.relativeTolerance, nt.absoluteTolerance, nt.modifiedNewtonContractivity,
+                         self.gamma / (self.beta * h), converged_constraints * nt.constraintTolerance,
+                         self.alpha_m, self.alpha_f, self.alpha_settings.corotationalDriveThreshold])
 
     @staticmethod
     def _q_pairs(problem):

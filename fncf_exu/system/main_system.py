@@ -1047,12 +1047,14 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
         mbs._load_values_t = None
 
 
-def _matrix_rate(solver, problem, t1):
+def _matrix_rate(solver, problem, t1, h):
     """The co-rotational rate the Newton matrix carries: a driven frame's θ̇(t1) (kernels.integrate forms the same),
     else 0 (a free frame's W follows its state: the W = 0 matrix serves as a modified-Newton matrix). Set per
     compiled stretch of :func:`_compiled_loop`; the in-kernel variable loop keeps W = 0 (its set changes update
     template inverses, and it runs the whole ramp in one stretch)."""
-    return float(problem.drive_rate(t1)) if problem.corotational_ints(solver.alpha_settings)[0] == 2 else 0.0
+    if problem.corotational_ints(solver.alpha_settings)[0] != 2:
+        return 0.0
+    return solver.driven_rate(float(problem.drive_rate(t1)), h)
 
 
 def _modal_load_table(basis, problem, tables, rule, m):
@@ -1087,15 +1089,12 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     fresh_needed = False
     while i < n_run:
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed,
-                                                     _matrix_rate(solver, problem, times[i]))
+                                                     _matrix_rate(solver, problem, times[i], h))
         P = problem.kernel_data()
         nt = solver.newton
         ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh,
                          *problem.corotational_ints(solver.alpha_settings)], dtype=np.int64)
-        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
-                           solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
-                           CONVERGED_CONSTRAINTS * nt.constraintTolerance, solver.alpha_m, solver.alpha_f])
+        floats = solver.kernel_floats(h, frame0, CONVERGED_CONSTRAINTS)
         rec = _record_data(result, problem)
         stop = min(n_run, (i // chunk + 1) * chunk)
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
@@ -1196,10 +1195,7 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
             proj_f = (d[1], d[2], d[3], d[8], d[0], d[9])
         ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh,
                          *problem.corotational_ints(solver.alpha_settings)], dtype=np.int64)
-        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
-                           solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
-                           CONVERGED_CONSTRAINTS * nt.constraintTolerance, solver.alpha_m, solver.alpha_f])
+        floats = solver.kernel_floats(h, frame0, CONVERGED_CONSTRAINTS)
         rec_f = (result.delta, result.delta_dot, result.active_modes, result.constraint_residual,
                  result.selection_energy, result.q_index, result.rec_q, result.rec_v, result.lam_index, result.rec_lam)
         stop = min(n_run, (i // chunk + 1) * chunk)

@@ -254,7 +254,7 @@ class DynamicSolver:
         if rate is None:
             return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed)
         return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed,
-                                           rate(self.solver, problem, t1))
+                                           rate(self.solver, problem, t1, self.h))
 
     def _make_step_args(self, problem, Jinv, frame0, fresh):
         """The fixed arguments of the compiled loop's kernel call (as _compiled_loop builds them; the bitwise
@@ -264,10 +264,7 @@ class DynamicSolver:
         corot = (problem.corotational_ints(ga) if hasattr(problem, "corotational_ints")
                  else [bool(ga.corotationalFrame and problem.free_frame)])
         ints = np.array([problem._rot[0], problem._rot[1], nt.maxIterations, fresh, *corot], dtype=np.int64)
-        floats = np.array([h, (1 - solver.alpha_f) / (1 - solver.alpha_m), solver.beta, solver.beta_prime(h),
-                           solver.gamma, frame0, nt.relativeTolerance, nt.absoluteTolerance,
-                           nt.modifiedNewtonContractivity, solver.gamma / (solver.beta * h),
-                           ms.CONVERGED_CONSTRAINTS * nt.constraintTolerance, solver.alpha_m, solver.alpha_f])
+        floats = solver.kernel_floats(h, frame0, ms.CONVERGED_CONSTRAINTS)
         rec = ms._record_data(self.result, problem)
         dropped = bool(self.result.q_index.size and np.any(rec[5] < 0))
         return (problem, Jinv, frame0, fresh, problem.kernel_data(), problem.group, problem._px, problem._py, ints,
