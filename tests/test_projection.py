@@ -1,8 +1,8 @@
 """The velocity/acceleration projection of SPEC §10 and the co-rotational driven frame
-(generalizedAlpha.corotationalDrive, from |θ̇|h ≥ corotationalDriveThreshold = 2e-3 on): with the default settings
+(generalizedAlpha.corotationalDrive, from |θ̇|h ≥ corotationalDriveThreshold = 1.5e-3 on): with the default settings
 (the map tool's "default" scheme) the one-step map is stable at any spin below the critical speed, ρ∞ and dt;
 the landed scheme is not, nor is the projection alone at 10 modes and Ωh ≥ 0.5 or for the 3d tilt pair (its
-growth 0.042 (Ωh)³ per step is why the threshold sits at 2e-3), so the map sees each instability; and a free spin
+growth 0.166 (Ωh)³ per step at ρ∞ 0 is why the threshold sits at 1.5e-3), so the map sees each instability; and a free spin
 keeps its angular velocity."""
 import runpy
 from pathlib import Path
@@ -61,11 +61,11 @@ def test_10_modes_large_step_needs_the_corotational_drive(smap, rotor10):
     assert r <= 1 + 1e-9
 
 
-@pytest.mark.parametrize("rpm, dt, expected", [(100, 1e-4, "projection"), (190, 1e-4, "projection"),
-                                                (192, 1e-4, "corotational"), (1000, 2.5e-5, "corotational")])
+@pytest.mark.parametrize("rpm, dt, expected", [(100, 1e-4, "projection"), (142, 1e-4, "projection"),
+                                                (145, 1e-4, "corotational"), (1000, 2.5e-5, "corotational")])
 def test_default_takes_the_corotational_step_from_the_threshold_on(smap, rotor10, rpm, dt, expected):
-    """The default settings step bit for bit like the projection alone below |θ̇|h = 2e-3 (Ωh 1.99e-3 at 190 rpm)
-    and like the co-rotational scheme from it on (2.01e-3 at 192 rpm), and the two differ there."""
+    """The default settings step bit for bit like the projection alone below |θ̇|h = 1.5e-3 (Ωh 1.487e-3 at
+    142 rpm) and like the co-rotational scheme from it on (1.518e-3 at 145 rpm), and the two differ there."""
     from fncf_exu.solvers.generalized_alpha import State
     model = rotor10.truncated(1)
     out = {}
@@ -134,7 +134,7 @@ def test_projected_map_3d_stable(smap, rotor10):
     alone = smap["spectral_radius_3d_split"](model, 1000, 0.99, 1e-4, scheme="projection")[1]
     assert alone > 1 + 1e-8
     for rpm, rho, dt in ((1000, 0.99, 1e-4), (8000, 0.9, 1e-4), (1000, 1.0, 1e-4), (15000, 0.5, 1e-3),
-                         (5000, 0.9, 1e-3), (1000, 0.9, 2.5e-5), (100, 0.99, 1e-4), (500, 1.0, 2.5e-5)):
+                         (5000, 0.9, 1e-3), (1000, 0.9, 2.5e-5), (100, 0.99, 1e-4), (142, 0.0, 1e-4)):   # 142: just below the threshold
         inplane, tilt = smap["spectral_radius_3d_split"](model, rpm, rho, dt, scheme="default")
         print(f"\n3d {rpm} rpm ρ∞ {rho} dt {dt:g}: in-plane r − 1 = {inplane - 1:.2e}, tilt r − 1 = {tilt - 1:.2e}")
         assert inplane <= 1 + 1e-9

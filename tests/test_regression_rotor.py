@@ -4,7 +4,7 @@ rotor-drum 0.4 s (seed 0; the contact history is stored with the data so every m
 with the landed scheme (no velocity/acceleration projection); with the projection of SPEC §10 (the default) the
 fixed-basis runs move by at most 1e-6. The co-rotational driven frame (generalizedAlpha.corotationalDrive) would
 move rotor-cyclic by 3.6e-3 (a different second-order discretisation of the rotation, tests/test_corotational.py);
-by default it starts at |θ̇|h ≥ 2e-3, above rotor-cyclic's 1.05e-3, and the explicit lines here switch it off. Data: tools/make_regression_data.py."""
+by default it starts at |θ̇|h ≥ 1.5e-3, above rotor-cyclic's 1.05e-3, and the explicit lines here switch it off. Data: tools/make_regression_data.py."""
 from pathlib import Path
 
 import numpy as np

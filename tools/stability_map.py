@@ -9,7 +9,7 @@ velocities and accelerations. A radius > 1 means exponential growth of the discr
 Schemes: "landed" (plain index-3), "projection" (the velocity/acceleration projection alone, W = 0),
 "corotational" (the projection and generalizedAlpha.corotationalDrive at every spin: each step in the frame
 turning at the drive's θ̇), "default" (the package's settings: the co-rotational step from
-|θ̇|h ≥ generalizedAlpha.corotationalDriveThreshold = 2e-3 on, the projection alone below).
+|θ̇|h ≥ generalizedAlpha.corotationalDriveThreshold = 1.5e-3 on, the projection alone below).
 
     python tools/stability_map.py [--quick] [--modes 1 10] [--forms compact 3d]
                                   [--schemes landed projection corotational default] [--readme]   # also benchmarks/stability_map.png

@@ -72,11 +72,12 @@ class GeneralizedAlphaSettings:
     # frame (SPEC §10: no coupling of the spurious mode). It is a different second-order discretisation of the
     # rotation, so it is used only where the projection alone falls short: from |θ̇|h ≥ corotationalDriveThreshold
     # (rad per step) on. Below it the step keeps W = 0 (the landed relations with the projection): there the
-    # projection alone leaves the 3d form's tilt pair a growth of 0.042 (Ωh)³ per step (≤ 3.4e-10 below 2e-3,
-    # tools/stability_map.py), and rotor-cyclic (Ωh ≤ 1.05e-3) stays as it was; above it the projection alone
-    # grows by up to 0.36 per step (compact, 10 modes, dt 1e-3, ≥ 5000 rpm). 0: always; False: never.
+    # projection alone leaves the 3d form's tilt pair a growth of 0.166 (Ωh)³ per step at ρ∞ 0 (0.042 at 0.9;
+    # ≤ 5.6e-10 below 1.5e-3, tools/stability_map.py), and rotor-cyclic (Ωh ≤ 1.05e-3) stays as it was; above it
+    # the projection alone grows by up to 0.36 per step (compact, 10 modes, dt 1e-3, ≥ 5000 rpm). 0: always;
+    # corotationalDrive False: never.
     corotationalDrive: bool = True
-    corotationalDriveThreshold: float = 2e-3
+    corotationalDriveThreshold: float = 1.5e-3
 
     def validate(self):
         self.coefficients()

@@ -410,31 +410,32 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
             dC[0, i] -= ct[0, i]
             dC[1, i] -= ct[1, i]
         _lam_block(split, dC, h, gd, nq)
-        for a in range(2):
-            for b in range(2):
-                ww, we, ew = 0.0, 0.0, 0.0
-                for i in range(nc):
-                    ww += dC[a, i] * h[b, i]
-                    we += dC[a, i] * col[b, nq + i]
-                    ew += col[a, nq + i] * dC[b, i]
-                rho_a = rot_c if a == 0 else rot_s
-                K[a, b] = we + (1.0 if a == b else 0.0)        # w_aᵀ A⁻¹ e_b
-                K[a, 2 + b] = ww                                # w_aᵀ A⁻¹ w_b
-                K[2 + a, b] = col[b, rho_a]                     # e_aᵀ A⁻¹ e_b
-                K[2 + a, 2 + b] = ew + (1.0 if a == b else 0.0)  # e_aᵀ A⁻¹ w_b
+        ww00, ww01, ww10, ww11, we00, we01, we10, we11 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for i in range(nc):             # one pass: the eight sums of the 4×4 system
+            d0, d1, c0, c1 = dC[0, i], dC[1, i], col[0, nq + i], col[1, nq + i]
+            ww00 += d0 * h[0, i]
+            ww01 += d0 * h[1, i]
+            ww10 += d1 * h[0, i]
+            ww11 += d1 * h[1, i]
+            we00 += d0 * c0
+            we01 += d0 * c1
+            we10 += d1 * c0
+            we11 += d1 * c1
+        K[0, 0], K[0, 1], K[1, 0], K[1, 1] = we00 + 1.0, we01, we10, we11 + 1.0      # w_aᵀ A⁻¹ e_b
+        K[0, 2], K[0, 3], K[1, 2], K[1, 3] = ww00, ww01, ww10, ww11                 # w_aᵀ A⁻¹ w_b
+        K[2, 0], K[2, 1], K[3, 0], K[3, 1] = col[0, rot_c], col[1, rot_c], col[0, rot_s], col[1, rot_s]  # e_aᵀ A⁻¹ e_b
+        K[2, 2], K[2, 3], K[3, 2], K[3, 3] = we00 + 1.0, we10, we01, we11 + 1.0      # e_aᵀ A⁻¹ w_b
         _invert_small(K)                # kept inverted: applied twice per step
-    s = np.empty(4)
-    for a in range(2):
-        hw, cw = 0.0, 0.0
-        for i in range(nc):
-            hw += h[a, i] * g[i]
-            cw += col[a, nq + i] * g[i]
-        s[a] = -hw
-        s[2 + a] = -cw
-    y = np.zeros(4)
+    hw0, hw1, cw0, cw1 = 0.0, 0.0, 0.0, 0.0
+    for i in range(nc):
+        gi = g[i]
+        hw0 += h[0, i] * gi
+        hw1 += h[1, i] * gi
+        cw0 += col[0, nq + i] * gi
+        cw1 += col[1, nq + i] * gi
+    y = np.empty(4)
     for a in range(4):
-        for b in range(4):
-            y[a] += K[a, b] * s[b]
+        y[a] = -(K[a, 0] * hw0 + K[a, 1] * hw1 + K[a, 2] * cw0 + K[a, 3] * cw1)
     for i in range(nc):
         g[i] += y[2] * dC[0, i] + y[3] * dC[1, i]
     return y

@@ -824,6 +824,7 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     """
     run = _prepare_run(mbs, simulationSettings, basis, resume)
     solver, basis, result = run.solver, run.basis, run.result
+    result.kernel_load_s = 0.0
     wall_start = time.perf_counter()
     try:
         if run.compiled:
@@ -833,11 +834,13 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
             _run_stepwise(mbs, solver, basis, result, run.problem, run.state, run.t0, run.h, run.n_steps, progress,
                           wall_start, run.start, run.checkpoints)
     except (SolverDivergenceError, LoadError) as err:
-        result.info = _info(solver, basis, time.perf_counter() - wall_start)
+        result.info = _info(solver, basis, time.perf_counter() - wall_start - result.kernel_load_s)
+        result.info["kernel_load_s"] = result.kernel_load_s
         result.store_sensors()
         err.partial_result = result
         raise
-    result.info = _info(solver, basis, time.perf_counter() - wall_start)
+    result.info = _info(solver, basis, time.perf_counter() - wall_start - result.kernel_load_s)
+    result.info["kernel_load_s"] = result.kernel_load_s
     result.info["resumed_from_step"] = run.start
     result.store_sensors()
     return result
@@ -1176,6 +1179,7 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     ga = solver.alpha_settings
     project = bool(ga.projectVelocityAcceleration) and problem.nc > 0
     fresh_needed = False
+    loaded = False
     while i < n_run:
         Jinv, frame0, fresh = solver.compiled_matrix(problem, h, times[i], q, lam, fresh_needed)
         templated = solver.is_template_inverse(problem, h)
@@ -1199,12 +1203,14 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         rec_f = (result.delta, result.delta_dot, result.active_modes, result.constraint_residual,
                  result.selection_energy, result.q_index, result.rec_q, result.rec_v, result.lam_index, result.rec_lam)
         stop = min(n_run, (i // chunk + 1) * chunk)
+        args = (q, v, a, acc, lam, mask, Jinv, Ainv, templated, Pf, tables.values, times, ints, floats, selection,
+                rules, dwell, tables.modal_loads, body.omega, _inertia_t(body), lay_f, full_problem.group, pxf, pyf,
+                rotf, bound_f, rec_f, J_T, G_full, A_T, GA_full, i, stop, proj_f, events, counters)
+        if not loaded:
+            result.kernel_load_s += _load_kernel(kernels.integrate_variable, args)
+            loaded = True
         (status, i_ret, iterations, norms, q, v, a, acc, lam, mask, Jinv, Ainv, templated, events) = \
-            kernels.integrate_variable(
-                q, v, a, acc, lam, mask, Jinv, Ainv, templated, Pf, tables.values, times, ints, floats, selection,
-                rules, dwell, tables.modal_loads, body.omega, _inertia_t(body), lay_f,
-                full_problem.group, pxf, pyf, rotf, bound_f, rec_f, J_T,
-                G_full, A_T, GA_full, i, stop, proj_f, events, counters)
+            kernels.integrate_variable(*args)
         new_active = np.flatnonzero(mask)
         if not np.array_equal(new_active, problem.active_modes):
             problem = mbs.problem(new_active)
@@ -1303,6 +1309,18 @@ def _store_records(result, problem, rec, i0, i1):
         dropped = rec[5] < 0
         result.rec_q[i0:i1, dropped] = 0.0
         result.rec_v[i0:i1, dropped] = 0.0
+
+
+def _load_kernel(dispatcher, args):
+    """Loads ``dispatcher`` from numba's cache (or compiles it) for the types of ``args``, without running it;
+    returns the seconds that took. SolveDynamic leaves them out of wall_time_s, as it leaves out kernels.warm_up:
+    a one-time cost of the process (about 0.1 s for integrate_variable), not of the run."""
+    if dispatcher.signatures:          # loaded already: a run pays its own dispatch, as for every other kernel
+        return 0.0
+    import numba
+    start = time.perf_counter()
+    dispatcher.compile(tuple(numba.typeof(x) for x in args))
+    return time.perf_counter() - start
 
 
 def _info(solver, basis, wall):

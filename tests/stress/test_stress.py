@@ -359,7 +359,7 @@ def test_1000rpm_vs_exudyn_ffrf_converges_in_dt_over_1s(model50, exudyn):
 
 
 def _spin_settings(dt, t_end, rho, project=True):
-    """The default scheme (the projection, and the co-rotational step from |θ̇|h ≥ 2e-3 on); project=False: the
+    """The default scheme (the projection, and the co-rotational step from |θ̇|h ≥ 1.5e-3 on); project=False: the
     landed index-3 scheme."""
     s = settings_for(dt, t_end, rho=rho)
     s.timeIntegration.generalizedAlpha.projectVelocityAcceleration = project
