@@ -168,13 +168,16 @@ class VariableBasis:
     def select_initial(self, state, problem):
         """The active set for the first step, judged on the initial state like any converged step (a static start
         has a deflection and a load to judge; the modes it does not need never enter the first iteration
-        matrix). A start at rest keeps every mode for the first step, as before (with threshold_rel only)."""
+        matrix). A start at rest (with threshold_rel only) keeps, under the seed rule, every mode for the first step,
+        as before (it is blind to loads), and under the predictive rule the modes its loads reach (p > 0): the rule
+        drops the others after the first step anyway (nothing moves them), so they only cost the first matrices."""
         lay, body = problem.lay, problem.body
         active = problem.active_modes
         delta, delta_dot = state.q[lay.delta], state.v[lay.delta]
         modal = 0.5 * delta_dot ** 2 + 0.5 * (body.omega[active] * delta) ** 2
         total = float(modal.sum())
-        if not total > 0.0 and self.threshold_abs == 0.0:
+        at_rest = not total > 0.0 and self.threshold_abs == 0.0
+        if at_rest and self.reactivation == "seed":
             return active            # at rest: every mode for the first step, as before
         energy = modal if self.measure == "modal" else problem.coordinate_energy(state.q, state.v)
         threshold = max(self.threshold_abs, self.threshold_rel * total)
@@ -187,6 +190,8 @@ class VariableBasis:
             threshold = threshold / self.hysteresis
             p = predicted[active]
             keep = ((energy >= threshold) & (energy > 0)) | ((p >= threshold) & (p > 0))
+            if at_rest:
+                keep = p > 0.0
         self._drop(state.t, active[~keep], modal[~keep], energy[~keep], threshold)
         return active if keep.all() else active[keep]
 
