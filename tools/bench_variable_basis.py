@@ -234,7 +234,7 @@ def main(argv=None):
     p.add_argument("--cyclic-thresholds", type=float, nargs="*", default=[DEFAULT_THRESHOLD_REL, 7e-3],
                    help="rotor-cyclic: variable-basis thresholds timed beside the default (7e-3: the coarsest of "
                         "1e-3…1e-2 that keeps 1 %% against the reference, 0.91 %% when measured)")
-    p.add_argument("--drum-thresholds", type=float, nargs="*", default=[DEFAULT_THRESHOLD_REL, 1e-2])
+    p.add_argument("--drum-thresholds", type=float, nargs="*", default=[DEFAULT_THRESHOLD_REL, 1e-2, 1e-1])
     p.add_argument("--no-sweep", action="store_true")
     p.add_argument("--no-cyclic", action="store_true", help="only the rotor-drum part (no cyclic, no sweep)")
     p.add_argument("--reference-dir", default="out/reference")

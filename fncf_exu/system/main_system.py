@@ -645,6 +645,7 @@ class Result:
         self.rec_lam = np.zeros((n_steps, self.lam_index.size))
         self.completed = 0
         self.info = {}
+        self.kernel_load_s = 0.0                  # numba cache loads inside a run: a cost of the process, not the run
 
     def modal_energy_total(self, i):
         """Σ_k ½ δ̇_k² + ½ ω_k² δ_k² at recorded step i."""
@@ -824,7 +825,6 @@ def SolveDynamic(mbs, simulationSettings=None, basis=None, progress=None, resume
     """
     run = _prepare_run(mbs, simulationSettings, basis, resume)
     solver, basis, result = run.solver, run.basis, run.result
-    result.kernel_load_s = 0.0
     wall_start = time.perf_counter()
     try:
         if run.compiled:
