@@ -55,6 +55,10 @@ _ARB_FIELDS = (batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | b
                | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2)
 
 
+# the C setters pymunk's Body properties call (mass, moment, centre of gravity) and its batch setter's, per body
+_SETTERS = (_lib.cpBodySetMass, _lib.cpBodySetMoment, _lib.cpBodySetCenterOfGravity, _lib.pmSpaceBodySetIteratorFuncBatched)
+
+
 class _BatchReader:
     """pymunk.batch.get_space_bodies and get_space_arbiters (bodies: id; position, velocity, ω; arbiters: ids,
     impulse, contact points) without their per-call cffi set-up: the same C iterators, one pmBatchedData each."""
@@ -69,18 +73,29 @@ class _BatchReader:
             self.data.append(data)
         self.body_fn = _ffi.addressof(_lib, "pmSpaceBodyGetIteratorFuncBatched")
         self.arbiter_fn = _ffi.addressof(_lib, "pmSpaceArbiterIteratorFuncBatched")
+        self.arrays = (self.bodies._int_arr, self.bodies._float_arr, self.arbiters._int_arr, self.arbiters._float_arr)
+        self.views = [None] * 4             # per array: (its storage, capacity, a numpy view of all of it)
+
+    def _view(self, k, dtype):
+        """The k-th array's filled part, through a view of its whole storage kept until pymunk reallocates it."""
+        arr = self.arrays[k]
+        view = self.views[k]
+        if view is None or view[0] != arr.arr or view[1] != arr.max:
+            if not arr.max:
+                return np.zeros(0, dtype=dtype)
+            view = self.views[k] = (arr.arr, arr.max, np.frombuffer(_ffi.buffer(arr.arr, 8 * arr.max), dtype=dtype))
+        return view[2][:arr.num]
 
     def read(self):
         """(ids, bodies (n, 5), arbiter ints (k, 3), arbiter floats (k, 10)): views of the buffers, valid until
         the next read."""
-        b, a = self.bodies, self.arbiters
-        b._float_arr.num = b._int_arr.num = a._float_arr.num = a._int_arr.num = 0
+        bi, bf, ai, af = self.arrays
+        bi.num = bf.num = ai.num = af.num = 0
         _lib.cpSpaceEachBody(self.space, self.body_fn, self.data[0])
         _lib.cpSpaceEachCachedArbiter(self.space, self.arbiter_fn, self.data[1])
-        ids = np.frombuffer(b.int_buf(), dtype=np.int64)
-        return (ids, np.frombuffer(b.float_buf(), dtype=float).reshape(ids.size, 5),
-                np.frombuffer(a.int_buf(), dtype=np.int64).reshape(-1, 3),
-                np.frombuffer(a.float_buf(), dtype=float).reshape(-1, 10))
+        ids = self._view(0, np.int64)
+        return (ids, self._view(1, float).reshape(ids.size, 5), self._view(2, np.int64).reshape(-1, 3),
+                self._view(3, float).reshape(-1, 10))
 
 
 def _rot(a):
@@ -201,29 +216,36 @@ class CoupledDrum:
         m, n = self._low.size, self.n
         q = np.zeros(m)
         near, colour = self._near_new.copy(), self._colour_new.copy()
-        K.near_and_place(np.zeros((n, 2)), np.zeros((n, 2)), self.dt, 1.0, 0.0, q, q, *self._near_args,
-                         self._colour.copy(), self._near.copy(), N_COLOURS, self._p_body.copy(), near, colour, False,
-                         self._no_rows, 0.0, 0.0, *self._place_args, self._j_last.copy(), self.neighbour_correction,
-                         OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY, self._place_out[:0], self._setter(1)[1])
         K.place(self._p_body.copy(), self._no_rows, 0.0, 0.0, 1.0, 0.0, q, q, *self._place_args, self._j_last.copy(),
                 self.neighbour_correction, OFFSET_FACTOR, LEVER, self.dt, *self._g, MIN_MOBILITY, self._place_out[:0])
         K.batch_records(self._place_out[:0], self._setter(1)[1])
+        K.near_and_place_held(np.zeros((n, 2)), np.zeros((n, 2)), 1.0, 0.0, q, q, self._colour.copy(),
+                              self._near.copy(), self._p_body.copy(), near, colour, False, self._no_rows, 0.0, 0.0,
+                              self._j_last.copy(), self._place_out[:0], self._setter(1)[1], self._near_held())
         self._refresh_rows()
-        args = self._after_arguments()
+        held = self._after_held()
         for placed in (self._no_placed, self._place_out[:2, 10:15]):     # none placed, and a slice of the placed
-            K.after_step(np.zeros(self._ids.size + 1, dtype=np.int64), np.zeros((0, 5)), np.zeros((0, 3), np.int64),
-                         np.zeros((0, 10)), np.zeros((n, 2)), np.zeros(n), self._no_rows, placed,
-                         *(x.copy() for x in self._states_next), self._points.copy(), self._impulses.copy(),
-                         self._sphere_of.copy(), self._j_last.copy(), np.empty(m), 1.0, 0.0,
-                         self.coupling != "rigid", *args)
+            K.after_step_held(np.zeros(self._ids.size + 1, dtype=np.int64), np.zeros((0, 5)),
+                              np.zeros((0, 3), np.int64), np.zeros((0, 10)), np.zeros((n, 2)), np.zeros(n),
+                              self._proxy_row, self._no_rows, placed, *(x.copy() for x in self._states_next),
+                              self._points.copy(), self._impulses.copy(), self._sphere_of.copy(), self._j_last.copy(),
+                              np.empty(m), 1.0, 0.0, self.coupling != "rigid", held)
 
-    def _after_arguments(self):
-        """The after-step kernel's fixed arguments (body rows, gravity, the boundary and its mode shapes)."""
+    def _after_held(self):
+        """The after-step kernel's fixed arguments (body rows, gravity, the boundary and its mode shapes), held."""
         if self._after_args is None:
-            self._after_args = (self._ids, self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
-                                float(self.gravity[0]), float(self.gravity[1]), self.dt, PREDICTOR_GAIN,
-                                *self._edge, *self._edge_ends, self._modes_n, self._low)
+            self._after_args = K.hold((self._ids, self._ids_sorted, self._ids_order, self._sphere_row,
+                                       self._rotor_row, float(self.gravity[0]), float(self.gravity[1]), self.dt,
+                                       PREDICTOR_GAIN, *self._edge, *self._edge_ends, self._modes_n, self._low))
         return self._after_args
+
+    def _near_held(self):
+        """near_and_place's fixed arguments, held (rebuilt with the geometry or the neighbour correction)."""
+        correction = bool(self.neighbour_correction)
+        if self._near_hold is None or self._near_hold[0] != correction:
+            self._near_hold = (correction, K.hold((self.dt, *self._near_args, N_COLOURS, *self._place_args,
+                                                   correction, OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY)))
+        return self._near_hold[1]
 
     def _shapes(self, body):
         shapes = _rotor_shapes(body, self.geometry, self.settings)
@@ -280,7 +302,7 @@ class CoupledDrum:
         """Contiguous copies of what the kernels read from the structure and the mapper (the structure's mode
         shapes are fixed over a run; re-read if it swaps them)."""
         s, mp = self.structure, self.mapper
-        self._after_args = None
+        self._after_args = self._near_hold = None
         self._modes_src = s.modes3
         # the boundary nodes' mode shapes only, (boundary nodes, m, 2), and the edges' ends renumbered into them:
         # the kernels read these every step (a sixth of all nodes' shapes: they stay in cache)
@@ -320,10 +342,9 @@ class CoupledDrum:
         out = self._place_out[:active.size]
         data, floats = self._setter(active.size)
         # one compiled call while the plan holds: near pieces and colours, then the placement
-        bad, dirty, placed = K.near_and_place(
-            pos, vel, dt, cth, sth, q, v, *self._near_args, self._colour, self._near, N_COLOURS, self._p_body, near,
-            colour, plan is not None, active, theta, w, *self._place_args, self._j_last, self.neighbour_correction,
-            OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY, out, floats)
+        bad, dirty, placed = K.near_and_place_held(pos, vel, cth, sth, q, v, self._colour, self._near, self._p_body,
+                                                   near, colour, plan is not None, active, theta, w, self._j_last,
+                                                   out, floats, self._near_held())
         if bad >= 0:
             raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
         if not placed:
@@ -342,13 +363,13 @@ class CoupledDrum:
             K.batch_records(out, floats)
         # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then angle,
         # position, velocity and ω in one call of pymunk's batch setter (the same setters in this order) per body
-        lib = _lib
+        set_mass, set_moment, set_cog, set_batch = _SETTERS
         data.floatArray.num = 0
-        for cp, o in zip(bodies, out[:, :4].tolist()):
-            lib.cpBodySetMass(cp, o[0])
-            lib.cpBodySetMoment(cp, o[1])
-            lib.cpBodySetCenterOfGravity(cp, (o[2], o[3]))
-            lib.pmSpaceBodySetIteratorFuncBatched(cp, data)
+        for cp, (mass, moment, cx, cy) in zip(bodies, out[:, :4].tolist()):
+            set_mass(cp, mass)
+            set_moment(cp, moment)
+            set_cog(cp, (cx, cy))
+            set_batch(cp, data)
         return slots, out[:, 10:15]
 
     def _setter(self, k):
@@ -462,10 +483,9 @@ class CoupledDrum:
         modal = np.empty(self._low.size)
         points, impulses = self._points, self._impulses
         while True:                         # (twice where pymunk's body order changed: rows refreshed)
-            n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
-                ids, fb, ai, af, vel, omega, self._proxy_row[slots], placed, *self._states_next, points, impulses,
-                self._sphere_of, self._j_last, modal, math.cos(theta), math.sin(theta), load,
-                *self._after_arguments())
+            n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step_held(
+                ids, fb, ai, af, vel, omega, self._proxy_row, slots, placed, *self._states_next, points, impulses,
+                self._sphere_of, self._j_last, modal, math.cos(theta), math.sin(theta), load, self._after_held())
             if n_rot >= 0:
                 break
             self._ids = None

@@ -529,3 +529,75 @@ def batch_records(out, floats):
     for r in range(out.shape[0]):
         for c in range(6):
             floats[6 * r + c] = out[r, 4 + c]
+
+
+# ---- the per-step kernels with their fixed arguments held natively ---------------------------------------------
+# Unboxing ~40 arguments costs ~3 µs a call (of an after-step call's ~12); a StructRef holding the fixed ones (a
+# tuple, built once) unboxes as one object. Here, next to the kernels it calls: numba's cache of a kernel does not
+# notice changes in another module's kernels.
+from numba.core import types as _types  # noqa: E402
+from numba.core.extending import overload as _overload  # noqa: E402
+from numba.experimental import structref as _structref  # noqa: E402
+
+
+@_structref.register
+class HeldType(_types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, _types.unliteral(typ)) for name, typ in fields)
+
+
+class Held(_structref.StructRefProxy):
+    """A kernel's fixed arguments (a tuple; the arrays are shared, not copied)."""
+
+
+_structref.define_boxing(HeldType, Held)
+
+
+def _new_held(args):
+    raise NotImplementedError
+
+
+@_overload(_new_held)
+def _new_held_impl(args):
+    held_type = HeldType(fields=[("args", args)])
+
+    def impl(args):
+        st = _structref.new(held_type)
+        st.args = args
+        return st
+    return impl
+
+
+@njit(cache=True)
+def hold(args):
+    """The Held of ``args`` (a tuple)."""
+    return _new_held(args)
+
+
+@njit(cache=True)
+def after_step_held(ids, fb, ai, af, vel, omega, proxy_row, slots, placed, new_pos, new_vel, new_omega, points,
+                    impulses, sphere_of, j_last, modal, cth, sth, load, held):
+    """:func:`after_step` with its fixed arguments (expected_ids ... low) in ``held`` and the placed proxies' body
+    rows ``proxy_row[slots]``."""
+    (expected_ids, rows_sorted, order, sphere_row, rotor_row, gx, gy, dt, gain, a, e, e2, midpoints, n_candidates,
+     edge_i, edge_j, modes_n, low) = held.args
+    placed_row = np.empty(slots.shape[0], dtype=np.int64)
+    for k in range(slots.shape[0]):
+        placed_row[k] = proxy_row[slots[k]]
+    return after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel, new_omega, points, impulses,
+                      sphere_of, j_last, modal, cth, sth, load, expected_ids, rows_sorted, order, sphere_row,
+                      rotor_row, gx, gy, dt, gain, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low)
+
+
+@njit(cache=True)
+def near_and_place_held(pos, vel, cth, sth, q, v, prev_colour, prev_near, p_body, near, colour, have_plan, active,
+                        theta, w, j_last, out, floats, held):
+    """:func:`near_and_place` with its fixed arguments in ``held``: (dt, phi_max, hub_radius, e_r, e_t, mid, half,
+    hw, radius, n_colours, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints, n_candidates, correction,
+    offset_factor, lever, gx, gy, min_mobility)."""
+    (dt, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius, n_colours, modes_n, low_idx, edge_i, edge_j, a, e, e2,
+     midpoints, n_candidates, correction, offset_factor, lever, gx, gy, min_mobility) = held.args
+    return near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius,
+                          prev_colour, prev_near, n_colours, p_body, near, colour, have_plan, active, theta, w,
+                          modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints, n_candidates, j_last, correction,
+                          offset_factor, lever, gx, gy, min_mobility, out, floats)

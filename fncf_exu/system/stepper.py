@@ -63,6 +63,7 @@ class DynamicSolver:
         self._jump_cache = {}
         self._step_args = None
         self._jacobian_index = {}
+        self._matrix_memo = None           # (problem, W, cache key, W as the matrix carries it)
         self._wall = 0.0
         return self
 
@@ -250,11 +251,21 @@ class DynamicSolver:
     def _loop_matrix(self, problem, t1, fresh_needed):
         """solver.compiled_matrix as _compiled_loop asks for it (with the co-rotational rate its matrix carries,
         where the system has one: main_system._matrix_rate)."""
+        solver = self.solver
         rate = getattr(ms, "_matrix_rate", None)
         if rate is None:
-            return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed)
-        return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed,
-                                           rate(self.solver, problem, t1))
+            return solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed)
+        W = rate(solver, problem, t1)
+        # compiled_matrix's cache hit without its per-call work (the rounding of W is a pure function of W)
+        memo = self._matrix_memo
+        if not fresh_needed and memo is not None and memo[0] is problem and memo[1] == W:
+            cached = solver.cache.get(memo[2])
+            if cached is not None and (cached[2] if len(cached) > 2 else 0.0) == memo[3]:
+                solver.stats.cache_hits += 1
+                return cached[0], cached[1], False
+        out = solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed, W)
+        self._matrix_memo = (problem, W, (problem.key, self.h, "inverse"), solver.matrix_rate(self.h, W))
+        return out
 
     def _make_step_args(self, problem, Jinv, frame0, fresh):
         """The fixed arguments of the compiled loop's kernel call (as _compiled_loop builds them; the bitwise
