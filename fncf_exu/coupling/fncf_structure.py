@@ -140,13 +140,14 @@ class FNCFStructure(ModalBoundary):
                               np.empty(self._static.size), values, self.load._values.copy(), row.copy(),
                               self.load.columns, s.q, s.v, q0, v0)
         F, F1 = s.jump_functions()
-        SK.structure_step_books(self._books.copy(), q0, v0, s.q, s.v, s.lam, F, F1, values, *copies(plan.books),
-                                self.q_static.copy(), np.empty(self.m), np.empty(self.m))
+        SK.structure_step_books_held(self._books.copy(), q0, v0, s.q, s.v, s.lam, F, F1, values, self.q_static.copy(),
+                                     np.empty(self.m), np.empty(self.m), SK.hold(copies(plan.books)))
         n = s.problem.nq + s.problem.nc
-        SK.structure_jump(self._books.copy(), self.held.copy(), self.received_impulse.copy(), np.full(self.m, np.nan),
-                          self._low_c, 0.0, self.dt, s.q, s.v, s.a, s.acc, s.lam, F, F1, *s.jump_arrays(),
-                          np.zeros((0, 0)), 0.0, False, np.zeros((0, 0)), 0.0, False, True, s.jump_c_acc,
-                          np.empty((n, n)), np.empty(s.problem.nc), *plan.jump)
+        fixed = SK.hold((self.received_impulse.copy(), self._low_c, self.dt, *s.jump_arrays(), s.jump_c_acc,
+                         *plan.jump))
+        SK.structure_jump_held(self._books.copy(), self.held.copy(), np.full(self.m, np.nan), 0.0, s.q, s.v, s.a,
+                               s.acc, s.lam, F, F1, np.zeros((0, 0)), 0.0, False, np.zeros((0, 0)), 0.0, False, True,
+                               np.empty((n, n)), np.empty(s.problem.nc), fixed)
 
     # ------------------------------------------------------------------ books
 
@@ -318,7 +319,8 @@ class FNCFStructure(ModalBoundary):
                 hit = SimpleNamespace(buffers=buffers, damping=damping, books=(
                     self.dt, *drive, *damping, *load_idx, self._Q, self._Q_prev, self.received_impulse,
                     c(p.active_modes, dtype=np.int64), c(p.lay.delta, dtype=np.int64), self._static),
-                    jump=(*load_idx, *drive))
+                    jump=(*load_idx, *drive), mu=np.empty(p.nc), jump_held=None)
+                hit.books_held = SK.hold(hit.books)     # (the kernels' fixed arguments, unboxed as one object)
             self._kernel_cache[p.key] = hit
         self._plan = (p, hit)
         return hit
@@ -354,8 +356,8 @@ class FNCFStructure(ModalBoundary):
         if plan is not None and s.problem is problem:        # one compiled call for the step's books
             F, F1 = s.jump_functions()
             q_all, v_all = np.empty(self.m), np.empty(self.m)
-            SK.structure_step_books(self._books, q0, v0, s.q, s.v, s.lam, F, F1, values, *plan.books, self.q_static,
-                                    q_all, v_all)
+            SK.structure_step_books_held(self._books, q0, v0, s.q, s.v, s.lam, F, F1, values, self.q_static, q_all,
+                                         v_all, plan.books_held)
             self._damping_before = plan.damping
             self._state_at = (s.i, s.problem, q_all, v_all)      # for boundary_state, until a jump
         else:
@@ -397,13 +399,16 @@ class FNCFStructure(ModalBoundary):
             return self._apply_impulse_python(modal, moment)
         held = self.held.copy()
         F, F1 = s.jump_functions()
-        kkt, c_acc, tail = s.jump_arrays(), s.jump_c_acc, plan.jump
-        mu = np.empty(s.problem.nc)
+        kkt = s.jump_arrays()
+        fixed = plan.jump_held
+        if fixed is None or fixed[0] is not kkt:
+            fixed = plan.jump_held = (kkt, SK.hold((self.received_impulse, self._low_c, self.dt, *kkt, s.jump_c_acc,
+                                                    *plan.jump)))
+        books, fixed, mu = self._books, fixed[1], plan.mu
 
         def run(*spec):                     # one compiled call: generalized impulse, jump, books
-            return SK.structure_jump(self._books, held, self.received_impulse, modal, self._low_c, moment, self.dt,
-                                     s.q, s.v, s.a, s.acc, s.lam, F, F1, *kkt, *spec[:-1], c_acc, spec[-1], mu,
-                                     *tail)
+            return SK.structure_jump_held(books, held, modal, moment, s.q, s.v, s.a, s.acc, s.lam, F, F1, *spec, mu,
+                                          fixed)
 
         if s.Jump(run) == SK.NOT_FINITE:
             raise LoadError(f"a contact impulse needs finite modal values and moment, got {modal!r}, {moment!r}")

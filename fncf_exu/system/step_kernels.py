@@ -286,3 +286,69 @@ def modal_state(q, v, active, delta_pos, static, q_static, q_out, v_out):
     for k in range(static.size):          # (over an active mode: the rigid limit's unresolved body mode)
         q_out[static[k]] = q_static[k]
         v_out[static[k]] = 0.0
+
+
+# ---- the structure's per-step kernels with their fixed arguments held natively ---------------------------------
+# Unboxing a kernel's ~40 arguments costs ~3 µs a call; a StructRef holding the fixed ones (one tuple, built once
+# per active set) unboxes as one object.
+from numba.core import types as _types  # noqa: E402
+from numba.core.extending import overload as _overload  # noqa: E402
+from numba.experimental import structref as _structref  # noqa: E402
+
+
+@_structref.register
+class HeldType(_types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, _types.unliteral(typ)) for name, typ in fields)
+
+
+class Held(_structref.StructRefProxy):
+    """A kernel's fixed arguments (a tuple; the arrays are shared, not copied)."""
+
+
+_structref.define_boxing(HeldType, Held)
+
+
+def _new_held(args):
+    raise NotImplementedError
+
+
+@_overload(_new_held)
+def _new_held_impl(args):
+    held_type = HeldType(fields=[("args", args)])
+
+    def impl(args):
+        st = _structref.new(held_type)
+        st.args = args
+        return st
+    return impl
+
+
+@njit(cache=True)
+def hold(args):
+    """The Held of ``args`` (a tuple)."""
+    return _new_held(args)
+
+
+@njit(cache=True)
+def structure_step_books_held(books, q0, v0, q1, v1, lam, F, F1, values, q_static, q_out, v_out, fixed):
+    """:func:`structure_step_books` with its fixed arguments (h ... static) in ``fixed``."""
+    (h, pj, live, pt, sign, coef, fn, drive_pos, d_rows, d_cols, d_vals, t_idx, rho_idx, delta_idx, unit_torque, Q,
+     Q_prev, received, active, modal_pos, static) = fixed.args
+    structure_step_books(books, q0, v0, q1, v1, lam, F, F1, values, h, pj, live, pt, sign, coef, fn, drive_pos,
+                         d_rows, d_cols, d_vals, t_idx, rho_idx, delta_idx, unit_torque, Q, Q_prev, received, active,
+                         modal_pos, static, q_static, q_out, v_out)
+
+
+@njit(cache=True)
+def structure_jump_held(books, held, modal, moment, q, v, a, acc, lam, F, F1, inv1, phi1, fresh1, inv2, phi2, fresh2,
+                        reuse2, K, mu, fixed):
+    """:func:`structure_jump` with its fixed arguments in ``fixed``: (received, low, dt, mass, damping, cq_row, cq_j,
+    cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn, px, py, c_acc, t_idx, rho_idx, delta_idx, unit_torque, pj, live,
+    pt, sign, coef, fn, drive_pos)."""
+    (received, low, dt, mass, damping, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn, px, py, c_acc,
+     t_idx, rho_idx, delta_idx, unit_torque, pj, live, pt, sign, coef, fn, drive_pos) = fixed.args
+    return structure_jump(books, held, received, modal, low, moment, dt, q, v, a, acc, lam, F, F1, mass, damping,
+                          cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn, px, py, inv1, phi1, fresh1, inv2,
+                          phi2, fresh2, reuse2, c_acc, K, mu, t_idx, rho_idx, delta_idx, unit_torque, pj, live, pt,
+                          sign, coef, fn, drive_pos)
