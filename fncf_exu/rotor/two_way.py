@@ -19,6 +19,8 @@ call; the structure is called once to advance, once for its boundary state and o
 (each a compiled call or two: :class:`~fncf_exu.coupling.fncf_structure.FNCFStructure`).
 """
 import math
+import platform
+import sys
 import time
 
 import numpy as np
@@ -57,6 +59,12 @@ _ARB_FIELDS = (batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | b
 
 # the C setters pymunk's Body properties call (mass, moment, centre of gravity) and its batch setter's, per body
 _SETTERS = (_lib.cpBodySetMass, _lib.cpBodySetMoment, _lib.cpBodySetCenterOfGravity, _lib.pmSpaceBodySetIteratorFuncBatched)
+# ... and their addresses for the compiled placement (two_way_kernels.set_proxies), where a cpVect argument passes as
+# two doubles (x86-64 System V, AArch64); elsewhere none: the Python loop sets them
+_C_SETTERS = (np.array([int(_ffi.cast("uintptr_t", _ffi.addressof(_lib, name))) for name in (
+    "cpBodySetMass", "cpBodySetMoment", "cpBodySetCenterOfGravity", "pmSpaceBodySetIteratorFuncBatched")],
+    dtype=np.int64) if sys.platform != "win32" and platform.machine().lower() in ("x86_64", "amd64", "aarch64", "arm64")
+    else np.zeros(0, dtype=np.int64))
 
 
 class _BatchReader:
@@ -221,7 +229,8 @@ class CoupledDrum:
         K.batch_records(self._place_out[:0], self._setter(1)[1])
         K.near_and_place_held(np.zeros((n, 2)), np.zeros((n, 2)), 1.0, 0.0, q, q, self._colour.copy(),
                               self._near.copy(), self._p_body.copy(), near, colour, False, self._no_rows, 0.0, 0.0,
-                              self._j_last.copy(), self._place_out[:0], self._setter(1)[1], self._near_held())
+                              self._j_last.copy(), self._place_out[:0], self._setter(1)[1], self._no_rows,
+                              _C_SETTERS, 0, self._near_held())
         self._refresh_rows()
         held = self._after_held()
         for placed in (self._no_placed, self._place_out[:2, 10:15]):     # none placed, and a slice of the placed
@@ -342,16 +351,18 @@ class CoupledDrum:
         out = self._place_out[:active.size]
         data, floats = self._setter(active.size)
         # one compiled call while the plan holds: near pieces and colours, then the placement
+        data.floatArray.num = 0
         bad, dirty, placed = K.near_and_place_held(pos, vel, cth, sth, q, v, self._colour, self._near, self._p_body,
                                                    near, colour, plan is not None, active, theta, w, self._j_last,
-                                                   out, floats, self._near_held())
+                                                   out, floats, plan[3] if plan is not None else self._no_rows,
+                                                   _C_SETTERS, self._set_data[3], self._near_held())
         if bad >= 0:
             raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
         if not placed:
             self._replan(colour, near)
         self._colour, self._colour_new = colour, self._colour
         self._near, self._near_new = near, self._near
-        active, bodies, slots = self._plan
+        active, bodies, slots, _ = self._plan
         self.proxy_steps += active.size
         if not active.size:
             return self._no_rows, self._no_placed
@@ -361,15 +372,17 @@ class CoupledDrum:
                     self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
             data, floats = self._setter(active.size)
             K.batch_records(out, floats)
-        # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then angle,
-        # position, velocity and ω in one call of pymunk's batch setter (the same setters in this order) per body
-        set_mass, set_moment, set_cog, set_batch = _SETTERS
-        data.floatArray.num = 0
-        for cp, (mass, moment, cx, cy) in zip(bodies, out[:, :4].tolist()):
-            set_mass(cp, mass)
-            set_moment(cp, moment)
-            set_cog(cp, (cx, cy))
-            set_batch(cp, data)
+        if not placed or not _C_SETTERS.size:
+            # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then
+            # angle, position, velocity and ω in one call of pymunk's batch setter (the same setters in this order)
+            # per body (where the compiled call placed, it called these)
+            set_mass, set_moment, set_cog, set_batch = _SETTERS
+            data.floatArray.num = 0
+            for cp, (mass, moment, cx, cy) in zip(bodies, out[:, :4].tolist()):
+                set_mass(cp, mass)
+                set_moment(cp, moment)
+                set_cog(cp, (cx, cy))
+                set_batch(cp, data)
         return slots, out[:, 10:15]
 
     def _setter(self, k):
@@ -380,7 +393,8 @@ class CoupledDrum:
             arr.num, arr.max, arr.arr = 0, 6 * n, values
             data = _ffi.new("pmBatchedData *")
             data.fields, data.floatArray, data.intArray = _SET_FIELDS.value, arr, _ffi.NULL
-            self._set_data = ((data, arr, values), np.frombuffer(_ffi.buffer(values), dtype=float), n)
+            self._set_data = ((data, arr, values), np.frombuffer(_ffi.buffer(values), dtype=float), n,
+                              int(_ffi.cast("uintptr_t", data)))
         return self._set_data[0][0], self._set_data[1]
 
     def _replan(self, colour, near):
@@ -418,7 +432,8 @@ class CoupledDrum:
                 self._slot_state[n] = state
             bodies.append(body._body)
         self._refresh_rows()
-        self._plan = (active, bodies, np.array(slots, dtype=np.int64))
+        addresses = np.array([int(_ffi.cast("uintptr_t", b)) for b in bodies], dtype=np.int64)
+        self._plan = (active, bodies, np.array(slots, dtype=np.int64), addresses)
 
     def _piece_filter(self, n, piece, mask):
         """Proxy n's piece listens to the spheres of ``mask``; with none it leaves the space."""

@@ -591,13 +591,75 @@ def after_step_held(ids, fb, ai, af, vel, omega, proxy_row, slots, placed, new_p
 
 @njit(cache=True)
 def near_and_place_held(pos, vel, cth, sth, q, v, prev_colour, prev_near, p_body, near, colour, have_plan, active,
-                        theta, w, j_last, out, floats, held):
+                        theta, w, j_last, out, floats, bodies, setters, data, held):
     """:func:`near_and_place` with its fixed arguments in ``held``: (dt, phi_max, hub_radius, e_r, e_t, mid, half,
     hw, radius, n_colours, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints, n_candidates, correction,
-    offset_factor, lever, gx, gy, min_mobility)."""
+    offset_factor, lever, gx, gy, min_mobility). Where it placed and ``setters`` has four addresses, it also sets the
+    proxies (C bodies at the addresses ``bodies``) as :func:`set_proxies`."""
     (dt, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius, n_colours, modes_n, low_idx, edge_i, edge_j, a, e, e2,
      midpoints, n_candidates, correction, offset_factor, lever, gx, gy, min_mobility) = held.args
-    return near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius,
-                          prev_colour, prev_near, n_colours, p_body, near, colour, have_plan, active, theta, w,
-                          modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints, n_candidates, j_last, correction,
-                          offset_factor, lever, gx, gy, min_mobility, out, floats)
+    bad, dirty, placed = near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, mid, half, hw,
+                                        radius, prev_colour, prev_near, n_colours, p_body, near, colour, have_plan,
+                                        active, theta, w, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
+                                        n_candidates, j_last, correction, offset_factor, lever, gx, gy, min_mobility,
+                                        out, floats)
+    if placed and setters.size == 4:
+        set_proxies(bodies, out, setters, data)
+    return bad, dirty, placed
+
+
+# ---- pymunk's C setters, called by address ----------------------------------------------------------------------
+# The proxies' mass, moment, centre of gravity and (angle, position, velocity, ω) are set per body through the C
+# functions pymunk's Body properties and batch setter call (cpBodySetMass, cpBodySetMoment,
+# cpBodySetCenterOfGravity, pmSpaceBodySetIteratorFuncBatched), in that order: from Python that is four cffi calls
+# per proxy and step. The addresses are arguments (the cache holds no process's address). cpBodySetCenterOfGravity
+# takes a cpVect {double x, y} by value, which the x86-64 System V and AArch64 calling conventions pass as two
+# doubles; two_way.py calls these only there.
+from llvmlite import ir as _ir  # noqa: E402
+from numba.core.extending import intrinsic as _intrinsic  # noqa: E402
+
+_I8P = _ir.IntType(8).as_pointer()
+
+
+@_intrinsic
+def _call_pd(typingctx, fn, ptr, x):
+    """void fn(void *ptr, double x)"""
+    def codegen(context, builder, signature, args):
+        fnty = _ir.FunctionType(_ir.VoidType(), [_I8P, _ir.DoubleType()])
+        builder.call(builder.inttoptr(args[0], fnty.as_pointer()), [builder.inttoptr(args[1], _I8P), args[2]])
+        return context.get_dummy_value()
+    return _types.void(fn, ptr, x), codegen
+
+
+@_intrinsic
+def _call_pdd(typingctx, fn, ptr, x, y):
+    """void fn(void *ptr, double x, double y)"""
+    def codegen(context, builder, signature, args):
+        fnty = _ir.FunctionType(_ir.VoidType(), [_I8P, _ir.DoubleType(), _ir.DoubleType()])
+        builder.call(builder.inttoptr(args[0], fnty.as_pointer()),
+                     [builder.inttoptr(args[1], _I8P), args[2], args[3]])
+        return context.get_dummy_value()
+    return _types.void(fn, ptr, x, y), codegen
+
+
+@_intrinsic
+def _call_pp(typingctx, fn, ptr, data):
+    """void fn(void *ptr, void *data)"""
+    def codegen(context, builder, signature, args):
+        fnty = _ir.FunctionType(_ir.VoidType(), [_I8P, _I8P])
+        builder.call(builder.inttoptr(args[0], fnty.as_pointer()),
+                     [builder.inttoptr(args[1], _I8P), builder.inttoptr(args[2], _I8P)])
+        return context.get_dummy_value()
+    return _types.void(fn, ptr, data), codegen
+
+
+@njit(cache=True)
+def set_proxies(bodies, out, setters, data):
+    """Per placed proxy r (C body at address bodies[r]): mass out[r, 0], moment out[r, 1], centre of gravity
+    out[r, 2:4], then the batch setter's record (``data``: the pmBatchedData at its record r). ``setters``: the
+    addresses of cpBodySetMass, cpBodySetMoment, cpBodySetCenterOfGravity, pmSpaceBodySetIteratorFuncBatched."""
+    for r in range(bodies.shape[0]):
+        _call_pd(setters[0], bodies[r], out[r, 0])
+        _call_pd(setters[1], bodies[r], out[r, 1])
+        _call_pdd(setters[2], bodies[r], out[r, 2], out[r, 3])
+        _call_pp(setters[3], bodies[r], data)
