@@ -118,6 +118,10 @@ def run_drum_two_way(options, out_dir=None, progress=None):
     next_frame = [0.0]
     acc = [0.0, 0.0, 0.0, structure.drive_impulse]       # impulse x, y, peak force, drive impulse at the last record
 
+    rec_t, rec_delta, rec_force, rec_peak, rec_torque, rec_active = (rec[k] for k in (
+        "t", "delta", "force", "peak_force", "drive_torque", "n_active"))
+    h = every * drum.dt
+
     def on_step(d):
         last = d.last
         jx, jy = last["impulse_sum"]
@@ -126,17 +130,18 @@ def run_drum_two_way(options, out_dir=None, progress=None):
         acc[2] = max(acc[2], last["impulse_peak"] / d.dt)
         if d.n_steps % every:
             return
-        h = every * d.dt
         k = k_rec[0]
         k_rec[0] = k + 1
-        rec["t"][k] = d.t
-        rec["delta"][k] = structure.q
-        rec["force"][k] = (acc[0] / h, acc[1] / h)
-        rec["peak_force"][k] = acc[2]
+        rec_t[k] = d.t
+        rec_delta[k] = structure._q_now()        # (copied into the row: structure.q's own copy is not needed)
+        rec_force[k, 0] = acc[0] / h
+        rec_force[k, 1] = acc[1] / h
+        rec_peak[k] = acc[2]
         drive = structure.drive_impulse
-        rec["drive_torque"][k] = (drive - acc[3]) / h
-        rec["n_active"][k] = structure.active_modes.size
-        acc[:] = [0.0, 0.0, 0.0, drive]
+        rec_torque[k] = (drive - acc[3]) / h
+        rec_active[k] = structure.active_modes.size
+        acc[0] = acc[1] = acc[2] = 0.0
+        acc[3] = drive
         if d.t >= next_frame[0] - 1e-12:
             pts, imp = last["points"], last["impulses"]
             frames.append({"t": d.t, "step": k, "spheres": d.sphere_states()[0].copy(),
