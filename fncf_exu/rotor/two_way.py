@@ -57,6 +57,10 @@ _ARB_FIELDS = (batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | b
                | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2)
 
 
+# pymunk's batch reads by address in the compiled after-step call (two_way_kernels.read_batches), where its arrays
+# are laid out as that assumes (int num, int max, then the pointer); else through _BatchReader.read
+_COMPILED_READ = all(_ffi.offsetof(t, "num") == 0 and _ffi.offsetof(t, "arr") == K._ARR and _ffi.sizeof("int") == 4
+                     and _ffi.sizeof(_ffi.typeof(t).fields[2][1].type.item) == 8 for t in ("pmFloatArray", "pmIntArray"))
 # the C setters pymunk's Body properties call (mass, moment, centre of gravity) and its batch setter's, per body
 _SETTERS = (_lib.cpBodySetMass, _lib.cpBodySetMoment, _lib.cpBodySetCenterOfGravity, _lib.pmSpaceBodySetIteratorFuncBatched)
 # ... and their addresses for the compiled placement (two_way_kernels.set_proxies), where a cpVect argument passes as
@@ -83,6 +87,12 @@ class _BatchReader:
         self.arbiter_fn = _ffi.addressof(_lib, "pmSpaceArbiterIteratorFuncBatched")
         self.arrays = (self.bodies._int_arr, self.bodies._float_arr, self.arbiters._int_arr, self.arbiters._float_arr)
         self.views = [None] * 4             # per array: (its storage, capacity, a numpy view of all of it)
+        # the same reads by address, for the compiled after-step call (two_way_kernels.read_batches)
+        address = lambda x: int(_ffi.cast("uintptr_t", x))      # noqa: E731
+        self.addresses = np.array([address(x) for x in (
+            self.space, _ffi.addressof(_lib, "cpSpaceEachBody"), self.body_fn, self.data[0],
+            _ffi.addressof(_lib, "cpSpaceEachCachedArbiter"), self.arbiter_fn, self.data[1], *self.arrays)],
+            dtype=np.int64)
 
     def _view(self, k, dtype):
         """The k-th array's filled part, through a view of its whole storage kept until pymunk reallocates it."""
@@ -232,20 +242,29 @@ class CoupledDrum:
                               self._j_last.copy(), self._place_out[:0], self._setter(1)[1], self._no_rows,
                               _C_SETTERS, 0, self._near_held())
         self._refresh_rows()
-        held = self._after_held()
+        # other expected body ids: the call reads pymunk's batches (read-only) and stops before anything else
+        other_ids = np.zeros(self._ids.size + 1, dtype=np.int64)
+        held = K.hold((other_ids,) + self._after_tuple()[1:])
         for placed in (self._no_placed, self._place_out[:2, 10:15]):     # none placed, and a slice of the placed
-            K.after_step_held(np.zeros(self._ids.size + 1, dtype=np.int64), np.zeros((0, 5)),
-                              np.zeros((0, 3), np.int64), np.zeros((0, 10)), np.zeros((n, 2)), np.zeros(n),
-                              self._proxy_row, self._no_rows, placed, *(x.copy() for x in self._states_next),
-                              self._points.copy(), self._impulses.copy(), self._sphere_of.copy(), self._j_last.copy(),
-                              np.empty(m), 1.0, 0.0, self.coupling != "rigid", held)
+            args = (np.zeros((n, 2)), np.zeros(n), self._proxy_row, self._no_rows, placed,
+                    *(x.copy() for x in self._states_next), self._points.copy(), self._impulses.copy(),
+                    self._sphere_of.copy(), self._j_last.copy(), np.empty(m), 1.0, 0.0, self.coupling != "rigid", held)
+            if _COMPILED_READ:
+                K.read_and_after_step(self._reader.addresses, *args)
+            else:
+                K.after_step_held(other_ids, np.zeros((0, 5)), np.zeros((0, 3), np.int64), np.zeros((0, 10)),
+                                  *args)
+
+    def _after_tuple(self):
+        """The after-step kernel's fixed arguments (body rows, gravity, the boundary and its mode shapes)."""
+        return (self._ids, self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
+                float(self.gravity[0]), float(self.gravity[1]), self.dt, PREDICTOR_GAIN, *self._edge,
+                *self._edge_ends, self._modes_n, self._low)
 
     def _after_held(self):
-        """The after-step kernel's fixed arguments (body rows, gravity, the boundary and its mode shapes), held."""
+        """:meth:`_after_tuple`, held (rebuilt with the body rows or the geometry)."""
         if self._after_args is None:
-            self._after_args = K.hold((self._ids, self._ids_sorted, self._ids_order, self._sphere_row,
-                                       self._rotor_row, float(self.gravity[0]), float(self.gravity[1]), self.dt,
-                                       PREDICTOR_GAIN, *self._edge, *self._edge_ends, self._modes_n, self._low))
+            self._after_args = K.hold(self._after_tuple())
         return self._after_args
 
     def _near_held(self):
@@ -484,27 +503,40 @@ class CoupledDrum:
         t1 = clock()
         wt["dem"] += t1 - t0
         self.n_steps += 1
-        # the step's contacts and velocities, in one call each
-        self._refresh_rows()
-        ids, fb, ai, af = self._reader.read()
-        n_arb = ai.shape[0]
-        if self._points.shape[0] < n_arb:
-            self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
-            self._sphere_of = np.empty(2 * n_arb, dtype=np.int64)
+        # the step's contacts and velocities: pymunk's batch reads and the after-step kernel in one compiled call
+        if self._ids is None or self._ids_n != len(self.proxies):
+            self._refresh_rows()
         load = self.coupling != "rigid"
         if load and s.modes3 is not self._modes_src:
             self._geometry_arrays()
         theta = s.theta() if self.coupling == "two-way" else s.theta(self.t) if load else 0.0
         modal = np.empty(self._low.size)
-        points, impulses = self._points, self._impulses
-        while True:                         # (twice where pymunk's body order changed: rows refreshed)
-            n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step_held(
-                ids, fb, ai, af, vel, omega, self._proxy_row, slots, placed, *self._states_next, points, impulses,
-                self._sphere_of, self._j_last, modal, math.cos(theta), math.sin(theta), load, self._after_held())
+        cth, sth = math.cos(theta), math.sin(theta)
+        while True:                         # (again where pymunk's body order changed or the buffers are short)
+            if _COMPILED_READ:
+                n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.read_and_after_step(
+                    self._reader.addresses, vel, omega, self._proxy_row, slots, placed, *self._states_next,
+                    self._points, self._impulses, self._sphere_of, self._j_last, modal, cth, sth, load,
+                    self._after_held())
+            else:
+                ids, fb, ai, af = self._reader.read()
+                n_rot = -2 if ai.shape[0] > self._points.shape[0] else 0
+                dissipation = float(ai.shape[0])
+                if n_rot == 0:
+                    n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step_held(
+                        ids, fb, ai, af, vel, omega, self._proxy_row, slots, placed, *self._states_next,
+                        self._points, self._impulses, self._sphere_of, self._j_last, modal, cth, sth, load,
+                        self._after_held())
             if n_rot >= 0:
                 break
+            if n_rot == -2:                 # more arbiters than the buffers have rows
+                n_arb = int(dissipation)
+                self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
+                self._sphere_of = np.empty(2 * n_arb, dtype=np.int64)
+                continue
             self._ids = None
             self._refresh_rows()
+        points, impulses = self._points, self._impulses
         self.dem_dissipation += dissipation
         t_impulse = 0.0
         self.last_structure_impulse = np.zeros(2)

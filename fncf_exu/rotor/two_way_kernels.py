@@ -5,7 +5,7 @@ call overhead was most of the coupling's cost; the algebra is the numpy version'
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, njit
 
 _EPS = np.finfo(np.float64).eps * 0.5          # LAPACK dlamch('E')
 
@@ -663,3 +663,87 @@ def set_proxies(bodies, out, setters, data):
         _call_pd(setters[1], bodies[r], out[r, 1])
         _call_pdd(setters[2], bodies[r], out[r, 2], out[r, 3])
         _call_pp(setters[3], bodies[r], data)
+
+
+@_intrinsic
+def _call_ppp(typingctx, fn, a, b, c):
+    """void fn(void *a, void *b, void *c)"""
+    def codegen(context, builder, signature, args):
+        fnty = _ir.FunctionType(_ir.VoidType(), [_I8P, _I8P, _I8P])
+        builder.call(builder.inttoptr(args[0], fnty.as_pointer()), [builder.inttoptr(x, _I8P) for x in args[1:]])
+        return context.get_dummy_value()
+    return _types.void(fn, a, b, c), codegen
+
+
+@_intrinsic
+def _load_i32(typingctx, addr):
+    """The C int at ``addr``."""
+    def codegen(context, builder, signature, args):
+        value = builder.load(builder.inttoptr(args[0], _ir.IntType(32).as_pointer()))
+        return builder.sext(value, _ir.IntType(64))
+    return _types.int64(addr), codegen
+
+
+@_intrinsic
+def _store_i32(typingctx, addr, value):
+    """The C int at ``addr`` ← value."""
+    def codegen(context, builder, signature, args):
+        builder.store(builder.trunc(args[1], _ir.IntType(32)), builder.inttoptr(args[0], _ir.IntType(32).as_pointer()))
+        return context.get_dummy_value()
+    return _types.void(addr, value), codegen
+
+
+@_intrinsic
+def _load_i64(typingctx, addr):
+    """The 64-bit word at ``addr`` (a pointer)."""
+    def codegen(context, builder, signature, args):
+        return builder.load(builder.inttoptr(args[0], _ir.IntType(64).as_pointer()))
+    return _types.int64(addr), codegen
+
+
+@_intrinsic
+def _f64_pointer(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return _types.CPointer(_types.float64)(addr), codegen
+
+
+@_intrinsic
+def _i64_pointer(typingctx, addr):
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return _types.CPointer(_types.int64)(addr), codegen
+
+
+_ARR = 8        # offset of pmFloatArray / pmIntArray's arr after (int num, int max); checked in two_way.py
+
+
+@njit(cache=True)
+def read_batches(reader):
+    """pymunk's batch reads (two_way._BatchReader.read: bodies' id; position, velocity, ω; arbiters' ids, impulse,
+    contact points) by address: ``reader`` [space, cpSpaceEachBody, the body getter, its pmBatchedData,
+    cpSpaceEachCachedArbiter, the arbiter getter, its pmBatchedData, then the int and float arrays (pmIntArray,
+    pmFloatArray) of the bodies and of the arbiters]. Returns views (ids, bodies (n, 5), arbiter ints (k, 3),
+    arbiter floats (k, 10)) of pymunk's arrays, valid until the next read."""
+    for k in range(7, 11):
+        _store_i32(reader[k], 0)
+    _call_ppp(reader[1], reader[0], reader[2], reader[3])
+    _call_ppp(reader[4], reader[0], reader[5], reader[6])
+    nb = _load_i32(reader[7])
+    ids = carray(_i64_pointer(_load_i64(reader[7] + _ARR)), nb)
+    fb = carray(_f64_pointer(_load_i64(reader[8] + _ARR)), (nb, 5))
+    ai = carray(_i64_pointer(_load_i64(reader[9] + _ARR)), (_load_i32(reader[9]) // 3, 3))
+    af = carray(_f64_pointer(_load_i64(reader[10] + _ARR)), (_load_i32(reader[10]) // 10, 10))
+    return ids, fb, ai, af
+
+
+@njit(cache=True)
+def read_and_after_step(reader, vel, omega, proxy_row, slots, placed, new_pos, new_vel, new_omega, points, impulses,
+                        sphere_of, j_last, modal, cth, sth, load, held):
+    """:func:`read_batches`, then :func:`after_step_held` on what it read. Number −2, nothing done, when the step
+    has more arbiters than ``points`` has rows (their count in the second place: grow the buffers, call again)."""
+    ids, fb, ai, af = read_batches(reader)
+    if ai.shape[0] > points.shape[0]:
+        return -2, float(ai.shape[0]), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return after_step_held(ids, fb, ai, af, vel, omega, proxy_row, slots, placed, new_pos, new_vel, new_omega, points,
+                           impulses, sphere_of, j_last, modal, cth, sth, load, held)
