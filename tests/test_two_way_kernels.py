@@ -150,3 +150,86 @@ def test_proxy_batch_setter_is_the_single_setters_in_their_order():
                         *b.velocity_at_local_point((0.2, 0.5))) for b in bs])
     assert bodies[0] == bodies[1]
     assert bodies[0][0][0] == out[0, 4] and np.allclose(bodies[0][0][1:3], out[0, 5:7], rtol=1e-12, atol=1e-15)
+
+
+# ---- pymunk's C functions called by address from the compiled step (two_way._COMPILED_READ, _C_SETTERS) --------
+
+def _settled_drum(model, steps=150):
+    from fncf_exu.coupling.fncf_structure import FNCFStructure
+    from fncf_exu.rotor.drive import RotorDrive
+    from fncf_exu.rotor.drum import DrumSettings, initial_sphere_positions
+    from fncf_exu.rotor.two_way import CoupledDrum
+    settings, geometry = DrumSettings(), RotorGeometry()
+    structure = FNCFStructure(model, RotorDrive(t_start=0.0, t_full=0.05), settings.dem_dt, 0.02, t_end=0.05)
+    d = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry, initial_sphere_positions(settings, geometry))
+    for _ in range(steps):
+        d.step()
+    return d
+
+
+def test_compiled_batch_read_is_pymunks_batch_api(rotor10):
+    """read_batches (pymunk's iterators by address) against pymunk.batch.get_space_bodies / get_space_arbiters."""
+    import pymunk.batch as batch
+    from fncf_exu.rotor import two_way as T
+    if not T._COMPILED_READ:
+        pytest.skip("pymunk's batch arrays are not laid out as read_batches assumes: the Python read runs")
+    d = _settled_drum(rotor10)
+    ids, fb, ai, af = (x.copy() for x in K.read_batches(d._reader.addresses))
+    bodies, arbiters = batch.Buffer(), batch.Buffer()
+    batch.get_space_bodies(d.space, T._BODY_FIELDS, bodies)
+    batch.get_space_arbiters(d.space, T._ARB_FIELDS, arbiters)
+    ref_ids = np.frombuffer(bodies.int_buf(), dtype=np.int64)
+    assert ai.shape[0] > 10                 # contacts were read
+    assert np.array_equal(ids, ref_ids)
+    assert np.array_equal(fb, np.frombuffer(bodies.float_buf(), dtype=float).reshape(-1, 5))
+    assert np.array_equal(ai, np.frombuffer(arbiters.int_buf(), dtype=np.int64).reshape(-1, 3))
+    assert np.array_equal(af, np.frombuffer(arbiters.float_buf(), dtype=float).reshape(-1, 10))
+
+
+def test_compiled_proxy_setters_are_pymunks_body_properties():
+    """set_proxies (pymunk's C setters by address) leaves the bodies as pymunk's properties set them."""
+    import pymunk
+    from fncf_exu.rotor import two_way as T
+    if not T._C_SETTERS.size:
+        pytest.skip("no compiled setters on this platform: the Python loop sets the proxies")
+    rng = np.random.default_rng(5)
+    out = rng.uniform(0.1, 2.0, (3, 15))
+    spaces = []
+    for compiled in (True, False):
+        space = pymunk.Space()
+        bodies = [pymunk.Body(1.0, 1.0) for _ in range(3)]
+        space.add(*bodies)
+        holder = type("Holder", (), {"_set_data": None})()        # keeps the batch record's C arrays alive
+        data, floats = T.CoupledDrum._setter(holder, 3)
+        K.batch_records(out, floats)
+        data.floatArray.num = 0
+        if compiled:
+            addresses = np.array([int(T._ffi.cast("uintptr_t", b._body)) for b in bodies], dtype=np.int64)
+            data_address = int(T._ffi.cast("uintptr_t", data))
+            K.set_proxies(addresses, out, T._C_SETTERS, data_address)
+        else:
+            for b, o in zip(bodies, out):
+                b.mass, b.moment, b.center_of_gravity = o[0], o[1], (o[2], o[3])
+                b.angle, b.position, b.velocity, b.angular_velocity = o[4], (o[5], o[6]), (o[7], o[8]), o[9]
+        space.step(1e-3)                    # (the same step after the same state)
+        spaces.append([(b.mass, b.moment, tuple(b.center_of_gravity), b.angle, tuple(b.position), tuple(b.velocity),
+                        b.angular_velocity) for b in bodies])
+    assert spaces[0] == spaces[1]
+
+
+def test_two_way_step_is_the_same_with_the_python_reads_and_setters(rotor10, monkeypatch):
+    """The compiled reads and setters against the Python path they replace: the same run, bit for bit."""
+    from fncf_exu.rotor import two_way as T
+    if not (T._COMPILED_READ and T._C_SETTERS.size):
+        pytest.skip("the compiled reads or setters do not run on this platform")
+    runs = []
+    for compiled in (True, False):
+        if not compiled:
+            monkeypatch.setattr(T, "_COMPILED_READ", False)
+            monkeypatch.setattr(T, "_C_SETTERS", np.zeros(0, dtype=np.int64))
+        d = _settled_drum(rotor10, 300)
+        runs.append((*d.sphere_states(), d.structure.q, d.structure.v, *d.books.arrays().values(),
+                     d.last["impulses"], np.array([d.proxy_steps])))
+    assert runs[0][-1][0] > 300             # proxies were placed
+    for a, b in zip(*runs):
+        assert np.array_equal(a, b)

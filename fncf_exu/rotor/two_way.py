@@ -65,10 +65,16 @@ _COMPILED_READ = all(_ffi.offsetof(t, "num") == 0 and _ffi.offsetof(t, "arr") ==
 _SETTERS = (_lib.cpBodySetMass, _lib.cpBodySetMoment, _lib.cpBodySetCenterOfGravity, _lib.pmSpaceBodySetIteratorFuncBatched)
 # ... and their addresses for the compiled placement (two_way_kernels.set_proxies), where a cpVect argument passes as
 # two doubles (x86-64 System V, AArch64); elsewhere none: the Python loop sets them
-_C_SETTERS = (np.array([int(_ffi.cast("uintptr_t", _ffi.addressof(_lib, name))) for name in (
-    "cpBodySetMass", "cpBodySetMoment", "cpBodySetCenterOfGravity", "pmSpaceBodySetIteratorFuncBatched")],
-    dtype=np.int64) if sys.platform != "win32" and platform.machine().lower() in ("x86_64", "amd64", "aarch64", "arm64")
-    else np.zeros(0, dtype=np.int64))
+_C_SIGNATURES = {"cpBodySetMass": "void(*)(struct cpBody *, double)",
+                 "cpBodySetMoment": "void(*)(struct cpBody *, double)",
+                 "cpBodySetCenterOfGravity": "void(*)(struct cpBody *, struct cpVect)",
+                 "pmSpaceBodySetIteratorFuncBatched": "void(*)(struct cpBody *, void *)"}
+_C_SETTERS = (np.array([int(_ffi.cast("uintptr_t", _ffi.addressof(_lib, name))) for name in _C_SIGNATURES],
+                       dtype=np.int64)
+              if sys.platform != "win32" and platform.machine().lower() in ("x86_64", "amd64", "aarch64", "arm64")
+              and all(_ffi.typeof(getattr(_lib, k)).cname == v for k, v in _C_SIGNATURES.items())
+              and [f.type.cname for _, f in _ffi.typeof("cpVect").fields] == ["double", "double"]
+              else np.zeros(0, dtype=np.int64))
 
 
 class _BatchReader:
