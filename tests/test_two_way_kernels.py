@@ -42,6 +42,30 @@ def test_nearest_edge_is_the_mappers_projection(mesh):
     assert np.array_equal([g[1] for g in got], s)
 
 
+def test_nearest_edge_on_the_grid_is_the_full_scan(mesh):
+    """The binned search returns the full scan's edge and s bit for bit: points near and far from the rotor, on
+    the midpoints (distance ties between edges), on the bins' lines, outside the bins."""
+    mapper = ContactMapper(mesh.nodes, mesh.boundary_edges())
+    mid = np.ascontiguousarray(mapper.a + 0.5 * mapper.e)
+    grid = K.edge_grid(mid)
+    rng = np.random.default_rng(7)
+    r = rng.uniform(0.0, 0.3, 4000)
+    phi = rng.uniform(0, 2 * np.pi, 4000)
+    x0, y0, h = grid[2][:3]
+    lines = np.column_stack([x0 + h * rng.integers(0, 13, 500), rng.uniform(-0.12, 0.12, 500)])
+    p = np.vstack([np.column_stack([r * np.cos(phi), r * np.sin(phi)]), mid, mapper.a, 0.5 * (mid[:-1] + mid[1:]),
+                   lines, lines[:, ::-1], [[5.0, -3.0], [0.0, 0.0]]])
+    checked = 0
+    for x, y in p:
+        ref = K.nearest_edge(x, y, mapper.a, mapper.e, mapper.e2, mid, mapper._candidates)
+        got = K.nearest_edge_grid(x, y, mapper.a, mapper.e, mapper.e2, mid, mapper._candidates, grid)
+        assert got == ref
+        checked += 1
+    assert checked == len(p) and grid[1].size == len(mid)
+    assert K.nearest_edge_grid(0.01, 0.02, mapper.a, mapper.e, mapper.e2, mid, mapper._candidates, K.NO_GRID) == \
+        K.nearest_edge(0.01, 0.02, mapper.a, mapper.e, mapper.e2, mid, mapper._candidates)
+
+
 def test_couple_conserves_force_and_moment_and_is_the_mapped_modal_impulse(mesh, rotor10):
     """Φᵀ j of the nodal impulses (ContactMapper.map, then ModalStructure.modal_impulse) and the received impulse
     (= the sum of the contact impulses) at a rotated rotor."""

@@ -241,7 +241,8 @@ class CoupledDrum:
         q = np.zeros(m)
         near, colour = self._near_new.copy(), self._colour_new.copy()
         K.place(self._p_body.copy(), self._no_rows, 0.0, 0.0, 1.0, 0.0, q, q, *self._place_args, self._j_last.copy(),
-                self.neighbour_correction, OFFSET_FACTOR, LEVER, self.dt, *self._g, MIN_MOBILITY, self._place_out[:0])
+                self.neighbour_correction, OFFSET_FACTOR, LEVER, self.dt, *self._g, MIN_MOBILITY, self._place_out[:0],
+                self._grid)
         K.batch_records(self._place_out[:0], self._setter(1)[1])
         K.near_and_place_held(np.zeros((n, 2)), np.zeros((n, 2)), 1.0, 0.0, q, q, self._colour.copy(),
                               self._near.copy(), self._p_body.copy(), near, colour, False, self._no_rows, 0.0, 0.0,
@@ -265,7 +266,7 @@ class CoupledDrum:
         """The after-step kernel's fixed arguments (body rows, gravity, the boundary and its mode shapes)."""
         return (self._ids, self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
                 float(self.gravity[0]), float(self.gravity[1]), self.dt, PREDICTOR_GAIN, *self._edge,
-                *self._edge_ends, self._modes_n, self._low)
+                *self._edge_ends, self._modes_n, self._low, self._grid)
 
     def _after_held(self):
         """:meth:`_after_tuple`, held (rebuilt with the body rows or the geometry)."""
@@ -278,7 +279,8 @@ class CoupledDrum:
         correction = bool(self.neighbour_correction)
         if self._near_hold is None or self._near_hold[0] != correction:
             self._near_hold = (correction, K.hold((self.dt, *self._near_args, N_COLOURS, *self._place_args,
-                                                   correction, OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY)))
+                                                   correction, OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY,
+                                                   self._grid)))
         return self._near_hold[1]
 
     def _shapes(self, body):
@@ -357,6 +359,7 @@ class CoupledDrum:
                            0.5 * (g.paddle_radius - pc.s0), float(pc.hw), float(self.settings.sphere_radius))
         self._place_args = (self._modes_n, self._low_idx, *self._edge_ends, *self._edge)
         self._g = (float(self.gravity[0]), float(self.gravity[1]))
+        self._grid = K.edge_grid(self._edge[3])             # the nearest-edge search's bins
 
     def _place_proxies(self, pos, vel):
         """Proxies for the spheres near the deformed rotor at the coming contact time (the structure is already
@@ -394,7 +397,7 @@ class CoupledDrum:
         if not placed:
             out = self._place_out[:active.size]
             K.place(self._p_body, active, theta, w, cth, sth, q, v, *self._place_args, self._j_last,
-                    self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
+                    self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out, self._grid)
             data, floats = self._setter(active.size)
             K.batch_records(out, floats)
         if not placed or not _C_SETTERS.size:

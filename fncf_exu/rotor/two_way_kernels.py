@@ -181,9 +181,93 @@ def nearest_edge(px, py, a, e, e2, midpoints, n_candidates):
     return best, best_s
 
 
+def edge_grid(midpoints, cells=12):
+    """The edges' midpoints binned on a cells × cells grid for :func:`nearest_edge_grid`: (cell starts, the edges
+    cell by cell, [x0, y0, cell size, margin, cells])."""
+    midpoints = np.asarray(midpoints, dtype=float)
+    lo, hi = midpoints.min(axis=0), midpoints.max(axis=0)
+    pad = 1e-6 * float(np.max(hi - lo)) + 1e-12
+    h = (float(np.max(hi - lo)) + 2 * pad) / cells
+    ij = np.clip(np.floor((midpoints - (lo - pad)) / h).astype(np.int64), 0, cells - 1)
+    cell = ij[:, 0] * cells + ij[:, 1]
+    order = np.argsort(cell, kind="stable")
+    start = np.searchsorted(cell[order], np.arange(cells * cells + 1)).astype(np.int64)
+    # margin: the bound below is exact up to the rounding of the binning (~1e-17 m)
+    return start, order.astype(np.int64), np.array([lo[0] - pad, lo[1] - pad, h, 1e-12, cells], dtype=float)
+
+
+NO_GRID = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0))
+
+
+@njit(cache=True)
+def nearest_edge_grid(px, py, a, e, e2, midpoints, n_candidates, grid):
+    """:func:`nearest_edge` (the same edge and s, bit for bit) with the midpoints binned (:func:`edge_grid`; an
+    empty grid: the full scan): rings of cells around the point until no unvisited cell can hold a midpoint as
+    near as the n_candidates-th nearest. The candidates are the nearest by (distance, edge index), the full scan's
+    order."""
+    start, items, par = grid
+    if par.size == 0 or not (math.isfinite(px) and math.isfinite(py)):
+        return nearest_edge(px, py, a, e, e2, midpoints, n_candidates)
+    x0, y0, h, margin, cells = par[0], par[1], par[2], par[3], int(par[4])
+    ci = min(max(int(math.floor((px - x0) / h)), 0), cells - 1)
+    cj = min(max(int(math.floor((py - y0) / h)), 0), cells - 1)
+    last = n_candidates - 1
+    cand = np.full(n_candidates, -1)
+    cd = np.full(n_candidates, np.inf)
+    ring = 0
+    while True:
+        for i in range(max(ci - ring, 0), min(ci + ring, cells - 1) + 1):
+            side = i == ci - ring or i == ci + ring
+            for j in range(max(cj - ring, 0), min(cj + ring, cells - 1) + 1):
+                if not side and j != cj - ring and j != cj + ring:
+                    continue
+                cell = i * cells + j
+                for t in range(start[cell], start[cell + 1]):
+                    k = items[t]
+                    dx = px - midpoints[k, 0]
+                    dy = py - midpoints[k, 1]
+                    d = dx * dx + dy * dy
+                    if d < cd[last] or (d == cd[last] and k < cand[last]):
+                        u = last
+                        while u > 0 and (cd[u - 1] > d or (cd[u - 1] == d and cand[u - 1] > k)):
+                            cd[u] = cd[u - 1]
+                            cand[u] = cand[u - 1]
+                            u -= 1
+                        cd[u] = d
+                        cand[u] = k
+        # the nearest an unvisited cell's midpoint can be
+        bound = np.inf
+        if ci - ring > 0:
+            bound = min(bound, px - (x0 + (ci - ring) * h))
+        if ci + ring < cells - 1:
+            bound = min(bound, x0 + (ci + ring + 1) * h - px)
+        if cj - ring > 0:
+            bound = min(bound, py - (y0 + (cj - ring) * h))
+        if cj + ring < cells - 1:
+            bound = min(bound, y0 + (cj + ring + 1) * h - py)
+        if bound == np.inf:
+            break                                       # every cell visited
+        bound -= margin
+        if cand[last] >= 0 and bound > 0 and cd[last] < bound * bound:
+            break
+        ring += 1
+    best, best_gap, best_s = -1, np.inf, 0.0
+    for j in range(n_candidates):
+        k = cand[j]
+        rx = px - a[k, 0]
+        ry = py - a[k, 1]
+        s = min(max((rx * e[k, 0] + ry * e[k, 1]) / e2[k], 0.0), 1.0)
+        gx = rx - s * e[k, 0]
+        gy = ry - s * e[k, 1]
+        g = gx * gx + gy * gy
+        if g < best_gap:
+            best, best_gap, best_s = k, g, s
+    return best, best_s
+
+
 @njit(cache=True)
 def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
-          n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out):
+          n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out, grid):
     """Proxy states of the active spheres, rows of ``out`` (k, 12): mass, moment, cog_local (2), angle, origin (2),
     velocity (2), ω, and the cog (2), cog velocity (2) and ω just before the impulses, out[:, 10:15]."""
     k_n = active.shape[0]
@@ -197,7 +281,7 @@ def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, ed
     beta_dot = np.empty(k_n)
     for r in range(k_n):
         px, py = p_body[active[r], 0], p_body[active[r], 1]
-        edge, s = nearest_edge(px, py, a, e, e2, midpoints, n_candidates)
+        edge, s = nearest_edge_grid(px, py, a, e, e2, midpoints, n_candidates, grid)
         ni, nj = edge_i[edge], edge_j[edge]
         p_star[r, 0] = a[edge, 0] + s * e[edge, 0]
         p_star[r, 1] = a[edge, 1] + s * e[edge, 1]
@@ -427,6 +511,14 @@ def predict(j_last, impulses, sphere_of, n_rot, gain):
 
 @njit(cache=True)
 def couple(points, impulses, cth, sth, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low, modal):
+    """:func:`couple_grid` with the full scan for the nearest edges."""
+    return couple_grid(points, impulses, cth, sth, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low,
+                       modal, (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0)))
+
+
+@njit(cache=True)
+def couple_grid(points, impulses, cth, sth, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low, modal,
+                grid):
     """Rotor contact impulses (world) onto the boundary nodes as ContactMapper.map (force and moment conserved),
     then Φᵀj into ``modal`` (m). Returns (world moment about the pin, the structure's received impulse (world x,
     y), the cross-term energy of the low modes' jump between the contacts)."""
@@ -444,7 +536,7 @@ def couple(points, impulses, cth, sth, a, e, e2, midpoints, n_candidates, edge_i
         py = -wx * sth + wy * cth
         fx = fx0 * cth + fy0 * sth
         fy = -fx0 * sth + fy0 * cth
-        edge, s = nearest_edge(px, py, a, e, e2, midpoints, n_candidates)
+        edge, s = nearest_edge_grid(px, py, a, e, e2, midpoints, n_candidates, grid)
         ex, ey = e[edge, 0], e[edge, 1]
         dx = px - (a[edge, 0] + s * ex)
         dy = py - (a[edge, 1] + s * ey)
@@ -486,7 +578,7 @@ def sphere_energy(pos, vel, omega, mass, moment, gx, gy):
 @njit(cache=True)
 def after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel, new_omega, points, impulses,
                sphere_of, j_last, modal, cth, sth, load, expected_ids, rows_sorted, order, sphere_row, rotor_row, gx,
-               gy, dt, gain, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low):
+               gy, dt, gain, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low, grid):
     """One call after pymunk's step: :func:`contacts`, :func:`predict` and, if ``load``, :func:`couple` at the
     rotor angle (cth, sth). Returns (number of rotor contacts, DEM dissipation, rigid rotor work, rotor impulses'
     sum x, y, largest norm, their moment about the pin, the structure's received impulse x, y, cross-term energy);
@@ -499,8 +591,8 @@ def after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel
     predict(j_last, impulses, sphere_of, n_rot, gain)
     moment = sx = sy = cross = 0.0
     if load and n_rot:
-        moment, sx, sy, cross = couple(points[:n_rot], impulses[:n_rot], cth, sth, a, e, e2, midpoints,
-                                       n_candidates, edge_i, edge_j, modes_n, low, modal)
+        moment, sx, sy, cross = couple_grid(points[:n_rot], impulses[:n_rot], cth, sth, a, e, e2, midpoints,
+                                            n_candidates, edge_i, edge_j, modes_n, low, modal, grid)
     return n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross
 
 
@@ -508,7 +600,7 @@ def after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel
 def near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius, prev_colour,
                    prev_near, n_colours, p_body, near, colour, have_plan, active, theta, w, modes_n, low_idx, edge_i,
                    edge_j, a, e, e2, midpoints, n_candidates, j_last, correction, offset_factor, lever, gx, gy,
-                   min_mobility, out, floats):
+                   min_mobility, out, floats, grid):
     """:func:`near_and_colour`, then, where the spheres' colours and near pieces did not change (the plan's
     ``active`` holds), :func:`place` and the batch setter's records (angle, origin, velocity, ω) into ``floats``.
     Returns (bad, dirty, placed)."""
@@ -518,7 +610,7 @@ def near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, 
         return bad, dirty, False
     if active.size:
         place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
-              n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out)
+              n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out, grid)
         batch_records(out, floats)
     return bad, dirty, True
 
@@ -577,16 +669,17 @@ def hold(args):
 @njit(cache=True)
 def after_step_held(ids, fb, ai, af, vel, omega, proxy_row, slots, placed, new_pos, new_vel, new_omega, points,
                     impulses, sphere_of, j_last, modal, cth, sth, load, held):
-    """:func:`after_step` with its fixed arguments (expected_ids ... low) in ``held`` and the placed proxies' body
+    """:func:`after_step` with its fixed arguments (expected_ids ... grid) in ``held`` and the placed proxies' body
     rows ``proxy_row[slots]``."""
     (expected_ids, rows_sorted, order, sphere_row, rotor_row, gx, gy, dt, gain, a, e, e2, midpoints, n_candidates,
-     edge_i, edge_j, modes_n, low) = held.args
+     edge_i, edge_j, modes_n, low, grid) = held.args
     placed_row = np.empty(slots.shape[0], dtype=np.int64)
     for k in range(slots.shape[0]):
         placed_row[k] = proxy_row[slots[k]]
     return after_step(ids, fb, ai, af, vel, omega, placed_row, placed, new_pos, new_vel, new_omega, points, impulses,
                       sphere_of, j_last, modal, cth, sth, load, expected_ids, rows_sorted, order, sphere_row,
-                      rotor_row, gx, gy, dt, gain, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low)
+                      rotor_row, gx, gy, dt, gain, a, e, e2, midpoints, n_candidates, edge_i, edge_j, modes_n, low,
+                      grid)
 
 
 @njit(cache=True)
@@ -594,15 +687,15 @@ def near_and_place_held(pos, vel, cth, sth, q, v, prev_colour, prev_near, p_body
                         theta, w, j_last, out, floats, bodies, setters, data, held):
     """:func:`near_and_place` with its fixed arguments in ``held``: (dt, phi_max, hub_radius, e_r, e_t, mid, half,
     hw, radius, n_colours, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints, n_candidates, correction,
-    offset_factor, lever, gx, gy, min_mobility). Where it placed and ``setters`` has four addresses, it also sets the
+    offset_factor, lever, gx, gy, min_mobility, grid). Where it placed and ``setters`` has four addresses, it also sets the
     proxies (C bodies at the addresses ``bodies``) as :func:`set_proxies`."""
     (dt, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius, n_colours, modes_n, low_idx, edge_i, edge_j, a, e, e2,
-     midpoints, n_candidates, correction, offset_factor, lever, gx, gy, min_mobility) = held.args
+     midpoints, n_candidates, correction, offset_factor, lever, gx, gy, min_mobility, grid) = held.args
     bad, dirty, placed = near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, mid, half, hw,
                                         radius, prev_colour, prev_near, n_colours, p_body, near, colour, have_plan,
                                         active, theta, w, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
                                         n_candidates, j_last, correction, offset_factor, lever, gx, gy, min_mobility,
-                                        out, floats)
+                                        out, floats, grid)
     if placed and setters.size == 4:
         set_proxies(bodies, out, setters, data)
     return bad, dirty, placed
