@@ -13,10 +13,14 @@ the reference :class:`~fncf_exu.coupling.modal_structure.ModalStructure`), and t
   the others. Shape filters let each proxy touch only its own sphere (colours: a sphere's category bit differs
   from every other sphere near the same rotor piece). Only a proxy's pieces near its sphere are in the space.
 
-Cost: the per-step geometry and books run in numba kernels (:mod:`fncf_exu.rotor.two_way_kernels`), pymunk is
-read with its batch API into reused buffers, and the proxies are set through the C setters pymunk's properties
-call; the structure is called once to advance, once for its boundary state and once for the step's impulses
-(each a compiled call or two: :class:`~fncf_exu.coupling.fncf_structure.FNCFStructure`).
+Cost: the per-step geometry and books run in numba kernels (:mod:`fncf_exu.rotor.two_way_kernels`) whose fixed
+arguments are held in one StructRef each (unboxing ~40 arguments cost ~3 µs a call); before pymunk's step one
+compiled call tests the near pieces, places the proxies and sets them through the C setters pymunk's properties call
+(called by address; the Python loop over them where the calling convention is not known to pass a cpVect as two
+doubles, and on replans); after it one compiled call reads pymunk's batches (its C iterators, by address) and books
+the step. The nearest boundary edge is searched on binned midpoints. The structure is called once to advance, once
+for its boundary state and once for the step's impulses (each a compiled call or two:
+:class:`~fncf_exu.coupling.fncf_structure.FNCFStructure`).
 """
 import math
 import platform
