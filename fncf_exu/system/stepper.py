@@ -63,7 +63,7 @@ class DynamicSolver:
         self._jump_cache = {}
         self._step_args = None
         self._jacobian_index = {}
-        self._matrix_memo = None           # (problem, W, cache key, W as the matrix carries it)
+        self._matrix_memo = None           # (problem, its matrix's cache key, the co-rotational flags): W = 0
         self._wall = 0.0
         return self
 
@@ -212,7 +212,7 @@ class DynamicSolver:
         tables, times, h, result = run.tables, run.times, self.h, self.result
         fresh_needed = False
         while True:
-            Jinv, frame0, fresh = self._loop_matrix(problem, times[i], fresh_needed)
+            Jinv, frame0, fresh = self._step_matrix(problem, times[i], fresh_needed)
             args = self._step_args
             if (args is None or args[0] is not problem or args[1] is not Jinv or args[2] != frame0
                     or args[3] != fresh):
@@ -248,24 +248,32 @@ class DynamicSolver:
                 continue
             ms._raise_status(solver, status, norms, i, times, problem)
 
+    def _step_matrix(self, problem, t1, fresh_needed):
+        """:meth:`_loop_matrix`; where its matrix carries no co-rotational rate (no driven frame under the
+        co-rotational drive: W = 0), compiled_matrix's cache hit is taken here without its per-call work (the
+        rounding of W, ~3 µs of a DEM step)."""
+        solver = self.solver
+        ga = solver.alpha_settings
+        flags = (ga.corotationalDrive, ga.corotationalFrame)
+        memo = self._matrix_memo
+        if not fresh_needed and memo is not None and memo[0] is problem and memo[2] == flags:
+            cached = solver.cache.get(memo[1])
+            if cached is not None and (cached[2] if len(cached) > 2 else 0.0) == 0.0:
+                solver.stats.cache_hits += 1
+                return cached[0], cached[1], False
+        out = self._loop_matrix(problem, t1, fresh_needed)
+        self._matrix_memo = ((problem, (problem.key, self.h, "inverse"), flags)
+                             if problem.corotational_ints(ga)[0] != 2 else None)
+        return out
+
     def _loop_matrix(self, problem, t1, fresh_needed):
         """solver.compiled_matrix as _compiled_loop asks for it (with the co-rotational rate its matrix carries,
         where the system has one: main_system._matrix_rate)."""
-        solver = self.solver
         rate = getattr(ms, "_matrix_rate", None)
         if rate is None:
-            return solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed)
-        W = rate(solver, problem, t1)
-        # compiled_matrix's cache hit without its per-call work (the rounding of W is a pure function of W)
-        memo = self._matrix_memo
-        if not fresh_needed and memo is not None and memo[0] is problem and memo[1] == W:
-            cached = solver.cache.get(memo[2])
-            if cached is not None and (cached[2] if len(cached) > 2 else 0.0) == memo[3]:
-                solver.stats.cache_hits += 1
-                return cached[0], cached[1], False
-        out = solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed, W)
-        self._matrix_memo = (problem, W, (problem.key, self.h, "inverse"), solver.matrix_rate(self.h, W))
-        return out
+            return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed)
+        return self.solver.compiled_matrix(problem, self.h, t1, self._q, self._lam, fresh_needed,
+                                           rate(self.solver, problem, t1))
 
     def _make_step_args(self, problem, Jinv, frame0, fresh):
         """The fixed arguments of the compiled loop's kernel call (as _compiled_loop builds them; the bitwise
