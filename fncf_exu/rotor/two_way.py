@@ -13,12 +13,18 @@ the reference :class:`~fncf_exu.coupling.modal_structure.ModalStructure`), and t
   the others. Shape filters let each proxy touch only its own sphere (colours: a sphere's category bit differs
   from every other sphere near the same rotor piece). Only a proxy's pieces near its sphere are in the space.
 
-Cost: the per-step geometry and books run in numba kernels (:mod:`fncf_exu.rotor.two_way_kernels`), pymunk is
-read with its batch API into reused buffers, and the proxies are set through the C setters pymunk's properties
-call; the structure is called once to advance, once for its boundary state and once for the step's impulses
-(each a compiled call or two: :class:`~fncf_exu.coupling.fncf_structure.FNCFStructure`).
+Cost: the per-step geometry and books run in numba kernels (:mod:`fncf_exu.rotor.two_way_kernels`) whose fixed
+arguments are held in one StructRef each (unboxing ~40 arguments cost ~3 µs a call); before pymunk's step one
+compiled call tests the near pieces, places the proxies and sets them through the C setters pymunk's properties call
+(called by address; the Python loop over them where the calling convention is not known to pass a cpVect as two
+doubles, and on replans); after it one compiled call reads pymunk's batches (its C iterators, by address) and books
+the step. The nearest boundary edge is searched on binned midpoints. The structure is called once to advance, once
+for its boundary state and once for the step's impulses (each a compiled call or two:
+:class:`~fncf_exu.coupling.fncf_structure.FNCFStructure`).
 """
 import math
+import platform
+import sys
 import time
 
 import numpy as np
@@ -55,6 +61,26 @@ _ARB_FIELDS = (batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | b
                | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2)
 
 
+# pymunk's batch reads by address in the compiled after-step call (two_way_kernels.read_batches), where its arrays
+# are laid out as that assumes (int num, int max, then the pointer); else through _BatchReader.read
+_COMPILED_READ = all(_ffi.offsetof(t, "num") == 0 and _ffi.offsetof(t, "arr") == K._ARR and _ffi.sizeof("int") == 4
+                     and _ffi.sizeof(_ffi.typeof(t).fields[2][1].type.item) == 8 for t in ("pmFloatArray", "pmIntArray"))
+# the C setters pymunk's Body properties call (mass, moment, centre of gravity) and its batch setter's, per body
+_SETTERS = (_lib.cpBodySetMass, _lib.cpBodySetMoment, _lib.cpBodySetCenterOfGravity, _lib.pmSpaceBodySetIteratorFuncBatched)
+# ... and their addresses for the compiled placement (two_way_kernels.set_proxies), where a cpVect argument passes as
+# two doubles (x86-64 System V, AArch64); elsewhere none: the Python loop sets them
+_C_SIGNATURES = {"cpBodySetMass": "void(*)(struct cpBody *, double)",
+                 "cpBodySetMoment": "void(*)(struct cpBody *, double)",
+                 "cpBodySetCenterOfGravity": "void(*)(struct cpBody *, struct cpVect)",
+                 "pmSpaceBodySetIteratorFuncBatched": "void(*)(struct cpBody *, void *)"}
+_C_SETTERS = (np.array([int(_ffi.cast("uintptr_t", _ffi.addressof(_lib, name))) for name in _C_SIGNATURES],
+                       dtype=np.int64)
+              if sys.platform != "win32" and platform.machine().lower() in ("x86_64", "amd64", "aarch64", "arm64")
+              and all(_ffi.typeof(getattr(_lib, k)).cname == v for k, v in _C_SIGNATURES.items())
+              and [f.type.cname for _, f in _ffi.typeof("cpVect").fields] == ["double", "double"]
+              else np.zeros(0, dtype=np.int64))
+
+
 class _BatchReader:
     """pymunk.batch.get_space_bodies and get_space_arbiters (bodies: id; position, velocity, ω; arbiters: ids,
     impulse, contact points) without their per-call cffi set-up: the same C iterators, one pmBatchedData each."""
@@ -69,18 +95,35 @@ class _BatchReader:
             self.data.append(data)
         self.body_fn = _ffi.addressof(_lib, "pmSpaceBodyGetIteratorFuncBatched")
         self.arbiter_fn = _ffi.addressof(_lib, "pmSpaceArbiterIteratorFuncBatched")
+        self.arrays = (self.bodies._int_arr, self.bodies._float_arr, self.arbiters._int_arr, self.arbiters._float_arr)
+        self.views = [None] * 4             # per array: (its storage, capacity, a numpy view of all of it)
+        # the same reads by address, for the compiled after-step call (two_way_kernels.read_batches)
+        address = lambda x: int(_ffi.cast("uintptr_t", x))      # noqa: E731
+        self.addresses = np.array([address(x) for x in (
+            self.space, _ffi.addressof(_lib, "cpSpaceEachBody"), self.body_fn, self.data[0],
+            _ffi.addressof(_lib, "cpSpaceEachCachedArbiter"), self.arbiter_fn, self.data[1], *self.arrays)],
+            dtype=np.int64)
+
+    def _view(self, k, dtype):
+        """The k-th array's filled part, through a view of its whole storage kept until pymunk reallocates it."""
+        arr = self.arrays[k]
+        view = self.views[k]
+        if view is None or view[0] != arr.arr or view[1] != arr.max:
+            if not arr.max:
+                return np.zeros(0, dtype=dtype)
+            view = self.views[k] = (arr.arr, arr.max, np.frombuffer(_ffi.buffer(arr.arr, 8 * arr.max), dtype=dtype))
+        return view[2][:arr.num]
 
     def read(self):
         """(ids, bodies (n, 5), arbiter ints (k, 3), arbiter floats (k, 10)): views of the buffers, valid until
         the next read."""
-        b, a = self.bodies, self.arbiters
-        b._float_arr.num = b._int_arr.num = a._float_arr.num = a._int_arr.num = 0
+        bi, bf, ai, af = self.arrays
+        bi.num = bf.num = ai.num = af.num = 0
         _lib.cpSpaceEachBody(self.space, self.body_fn, self.data[0])
         _lib.cpSpaceEachCachedArbiter(self.space, self.arbiter_fn, self.data[1])
-        ids = np.frombuffer(b.int_buf(), dtype=np.int64)
-        return (ids, np.frombuffer(b.float_buf(), dtype=float).reshape(ids.size, 5),
-                np.frombuffer(a.int_buf(), dtype=np.int64).reshape(-1, 3),
-                np.frombuffer(a.float_buf(), dtype=float).reshape(-1, 10))
+        ids = self._view(0, np.int64)
+        return (ids, self._view(1, float).reshape(ids.size, 5), self._view(2, np.int64).reshape(-1, 3),
+                self._view(3, float).reshape(-1, 10))
 
 
 def _rot(a):
@@ -201,29 +244,48 @@ class CoupledDrum:
         m, n = self._low.size, self.n
         q = np.zeros(m)
         near, colour = self._near_new.copy(), self._colour_new.copy()
-        K.near_and_place(np.zeros((n, 2)), np.zeros((n, 2)), self.dt, 1.0, 0.0, q, q, *self._near_args,
-                         self._colour.copy(), self._near.copy(), N_COLOURS, self._p_body.copy(), near, colour, False,
-                         self._no_rows, 0.0, 0.0, *self._place_args, self._j_last.copy(), self.neighbour_correction,
-                         OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY, self._place_out[:0], self._setter(1)[1])
         K.place(self._p_body.copy(), self._no_rows, 0.0, 0.0, 1.0, 0.0, q, q, *self._place_args, self._j_last.copy(),
-                self.neighbour_correction, OFFSET_FACTOR, LEVER, self.dt, *self._g, MIN_MOBILITY, self._place_out[:0])
+                self.neighbour_correction, OFFSET_FACTOR, LEVER, self.dt, *self._g, MIN_MOBILITY, self._place_out[:0],
+                self._grid)
         K.batch_records(self._place_out[:0], self._setter(1)[1])
+        K.near_and_place_held(np.zeros((n, 2)), np.zeros((n, 2)), 1.0, 0.0, q, q, self._colour.copy(),
+                              self._near.copy(), self._p_body.copy(), near, colour, False, self._no_rows, 0.0, 0.0,
+                              self._j_last.copy(), self._place_out[:0], self._setter(1)[1], self._no_rows,
+                              _C_SETTERS, 0, self._near_held())
         self._refresh_rows()
-        args = self._after_arguments()
+        # other expected body ids: the call reads pymunk's batches (read-only) and stops before anything else
+        other_ids = np.zeros(self._ids.size + 1, dtype=np.int64)
+        held = K.hold((other_ids,) + self._after_tuple()[1:])
         for placed in (self._no_placed, self._place_out[:2, 10:15]):     # none placed, and a slice of the placed
-            K.after_step(np.zeros(self._ids.size + 1, dtype=np.int64), np.zeros((0, 5)), np.zeros((0, 3), np.int64),
-                         np.zeros((0, 10)), np.zeros((n, 2)), np.zeros(n), self._no_rows, placed,
-                         *(x.copy() for x in self._states_next), self._points.copy(), self._impulses.copy(),
-                         self._sphere_of.copy(), self._j_last.copy(), np.empty(m), 1.0, 0.0,
-                         self.coupling != "rigid", *args)
+            args = (np.zeros((n, 2)), np.zeros(n), self._proxy_row, self._no_rows, placed,
+                    *(x.copy() for x in self._states_next), self._points.copy(), self._impulses.copy(),
+                    self._sphere_of.copy(), self._j_last.copy(), np.empty(m), 1.0, 0.0, self.coupling != "rigid", held)
+            if _COMPILED_READ:
+                K.read_and_after_step(self._reader.addresses, *args)
+            else:
+                K.after_step_held(other_ids, np.zeros((0, 5)), np.zeros((0, 3), np.int64), np.zeros((0, 10)),
+                                  *args)
 
-    def _after_arguments(self):
+    def _after_tuple(self):
         """The after-step kernel's fixed arguments (body rows, gravity, the boundary and its mode shapes)."""
+        return (self._ids, self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
+                float(self.gravity[0]), float(self.gravity[1]), self.dt, PREDICTOR_GAIN, *self._edge,
+                *self._edge_ends, self._modes_n, self._low, self._grid)
+
+    def _after_held(self):
+        """:meth:`_after_tuple`, held (rebuilt with the body rows or the geometry)."""
         if self._after_args is None:
-            self._after_args = (self._ids, self._ids_sorted, self._ids_order, self._sphere_row, self._rotor_row,
-                                float(self.gravity[0]), float(self.gravity[1]), self.dt, PREDICTOR_GAIN,
-                                *self._edge, *self._edge_ends, self._modes_n, self._low)
+            self._after_args = K.hold(self._after_tuple())
         return self._after_args
+
+    def _near_held(self):
+        """near_and_place's fixed arguments, held (rebuilt with the geometry or the neighbour correction)."""
+        correction = bool(self.neighbour_correction)
+        if self._near_hold is None or self._near_hold[0] != correction:
+            self._near_hold = (correction, K.hold((self.dt, *self._near_args, N_COLOURS, *self._place_args,
+                                                   correction, OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY,
+                                                   self._grid)))
+        return self._near_hold[1]
 
     def _shapes(self, body):
         shapes = _rotor_shapes(body, self.geometry, self.settings)
@@ -280,7 +342,7 @@ class CoupledDrum:
         """Contiguous copies of what the kernels read from the structure and the mapper (the structure's mode
         shapes are fixed over a run; re-read if it swaps them)."""
         s, mp = self.structure, self.mapper
-        self._after_args = None
+        self._after_args = self._near_hold = None
         self._modes_src = s.modes3
         # the boundary nodes' mode shapes only, (boundary nodes, m, 2), and the edges' ends renumbered into them:
         # the kernels read these every step (a sixth of all nodes' shapes: they stay in cache)
@@ -301,6 +363,7 @@ class CoupledDrum:
                            0.5 * (g.paddle_radius - pc.s0), float(pc.hw), float(self.settings.sphere_radius))
         self._place_args = (self._modes_n, self._low_idx, *self._edge_ends, *self._edge)
         self._g = (float(self.gravity[0]), float(self.gravity[1]))
+        self._grid = K.edge_grid(self._edge[3])             # the nearest-edge search's bins
 
     def _place_proxies(self, pos, vel):
         """Proxies for the spheres near the deformed rotor at the coming contact time (the structure is already
@@ -320,35 +383,38 @@ class CoupledDrum:
         out = self._place_out[:active.size]
         data, floats = self._setter(active.size)
         # one compiled call while the plan holds: near pieces and colours, then the placement
-        bad, dirty, placed = K.near_and_place(
-            pos, vel, dt, cth, sth, q, v, *self._near_args, self._colour, self._near, N_COLOURS, self._p_body, near,
-            colour, plan is not None, active, theta, w, *self._place_args, self._j_last, self.neighbour_correction,
-            OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY, out, floats)
+        data.floatArray.num = 0
+        bad, dirty, placed = K.near_and_place_held(pos, vel, cth, sth, q, v, self._colour, self._near, self._p_body,
+                                                   near, colour, plan is not None, active, theta, w, self._j_last,
+                                                   out, floats, plan[3] if plan is not None else self._no_rows,
+                                                   _C_SETTERS, self._set_data[3], self._near_held())
         if bad >= 0:
             raise SettingsError(f"more than {N_COLOURS} spheres near one rotor piece at t = {self.t:.6g} s")
         if not placed:
             self._replan(colour, near)
         self._colour, self._colour_new = colour, self._colour
         self._near, self._near_new = near, self._near
-        active, bodies, slots = self._plan
+        active, bodies, slots, _ = self._plan
         self.proxy_steps += active.size
         if not active.size:
             return self._no_rows, self._no_placed
         if not placed:
             out = self._place_out[:active.size]
             K.place(self._p_body, active, theta, w, cth, sth, q, v, *self._place_args, self._j_last,
-                    self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out)
+                    self.neighbour_correction, OFFSET_FACTOR, LEVER, dt, *self._g, MIN_MOBILITY, out, self._grid)
             data, floats = self._setter(active.size)
             K.batch_records(out, floats)
-        # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then angle,
-        # position, velocity and ω in one call of pymunk's batch setter (the same setters in this order) per body
-        lib = _lib
-        data.floatArray.num = 0
-        for cp, o in zip(bodies, out[:, :4].tolist()):
-            lib.cpBodySetMass(cp, o[0])
-            lib.cpBodySetMoment(cp, o[1])
-            lib.cpBodySetCenterOfGravity(cp, (o[2], o[3]))
-            lib.pmSpaceBodySetIteratorFuncBatched(cp, data)
+        if not placed or not _C_SETTERS.size:
+            # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then
+            # angle, position, velocity and ω in one call of pymunk's batch setter (the same setters in this order)
+            # per body (where the compiled call placed, it called these)
+            set_mass, set_moment, set_cog, set_batch = _SETTERS
+            data.floatArray.num = 0
+            for cp, (mass, moment, cx, cy) in zip(bodies, out[:, :4].tolist()):
+                set_mass(cp, mass)
+                set_moment(cp, moment)
+                set_cog(cp, (cx, cy))
+                set_batch(cp, data)
         return slots, out[:, 10:15]
 
     def _setter(self, k):
@@ -359,7 +425,8 @@ class CoupledDrum:
             arr.num, arr.max, arr.arr = 0, 6 * n, values
             data = _ffi.new("pmBatchedData *")
             data.fields, data.floatArray, data.intArray = _SET_FIELDS.value, arr, _ffi.NULL
-            self._set_data = ((data, arr, values), np.frombuffer(_ffi.buffer(values), dtype=float), n)
+            self._set_data = ((data, arr, values), np.frombuffer(_ffi.buffer(values), dtype=float), n,
+                              int(_ffi.cast("uintptr_t", data)))
         return self._set_data[0][0], self._set_data[1]
 
     def _replan(self, colour, near):
@@ -397,7 +464,8 @@ class CoupledDrum:
                 self._slot_state[n] = state
             bodies.append(body._body)
         self._refresh_rows()
-        self._plan = (active, bodies, np.array(slots, dtype=np.int64))
+        addresses = np.array([int(_ffi.cast("uintptr_t", b)) for b in bodies], dtype=np.int64)
+        self._plan = (active, bodies, np.array(slots, dtype=np.int64), addresses)
 
     def _piece_filter(self, n, piece, mask):
         """Proxy n's piece listens to the spheres of ``mask``; with none it leaves the space."""
@@ -448,28 +516,40 @@ class CoupledDrum:
         t1 = clock()
         wt["dem"] += t1 - t0
         self.n_steps += 1
-        # the step's contacts and velocities, in one call each
-        self._refresh_rows()
-        ids, fb, ai, af = self._reader.read()
-        n_arb = ai.shape[0]
-        if self._points.shape[0] < n_arb:
-            self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
-            self._sphere_of = np.empty(2 * n_arb, dtype=np.int64)
+        # the step's contacts and velocities: pymunk's batch reads and the after-step kernel in one compiled call
+        if self._ids is None or self._ids_n != len(self.proxies):
+            self._refresh_rows()
         load = self.coupling != "rigid"
         if load and s.modes3 is not self._modes_src:
             self._geometry_arrays()
         theta = s.theta() if self.coupling == "two-way" else s.theta(self.t) if load else 0.0
         modal = np.empty(self._low.size)
-        points, impulses = self._points, self._impulses
-        while True:                         # (twice where pymunk's body order changed: rows refreshed)
-            n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step(
-                ids, fb, ai, af, vel, omega, self._proxy_row[slots], placed, *self._states_next, points, impulses,
-                self._sphere_of, self._j_last, modal, math.cos(theta), math.sin(theta), load,
-                *self._after_arguments())
+        cth, sth = math.cos(theta), math.sin(theta)
+        while True:                         # (again where pymunk's body order changed or the buffers are short)
+            if _COMPILED_READ:
+                n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.read_and_after_step(
+                    self._reader.addresses, vel, omega, self._proxy_row, slots, placed, *self._states_next,
+                    self._points, self._impulses, self._sphere_of, self._j_last, modal, cth, sth, load,
+                    self._after_held())
+            else:
+                ids, fb, ai, af = self._reader.read()
+                n_rot = -2 if ai.shape[0] > self._points.shape[0] else 0
+                dissipation = float(ai.shape[0])
+                if n_rot == 0:
+                    n_rot, dissipation, rotor_work, jsx, jsy, jmax, moment, sx, sy, cross = K.after_step_held(
+                        ids, fb, ai, af, vel, omega, self._proxy_row, slots, placed, *self._states_next,
+                        self._points, self._impulses, self._sphere_of, self._j_last, modal, cth, sth, load,
+                        self._after_held())
             if n_rot >= 0:
                 break
+            if n_rot == -2:                 # more arbiters than the buffers have rows
+                n_arb = int(dissipation)
+                self._points, self._impulses = np.empty((2 * n_arb, 2)), np.empty((2 * n_arb, 2))
+                self._sphere_of = np.empty(2 * n_arb, dtype=np.int64)
+                continue
             self._ids = None
             self._refresh_rows()
+        points, impulses = self._points, self._impulses
         self.dem_dissipation += dissipation
         t_impulse = 0.0
         self.last_structure_impulse = np.zeros(2)

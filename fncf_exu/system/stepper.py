@@ -63,6 +63,7 @@ class DynamicSolver:
         self._jump_cache = {}
         self._step_args = None
         self._jacobian_index = {}
+        self._matrix_memo = None           # (problem, its matrix's cache key, the co-rotational flags): W = 0
         self._wall = 0.0
         return self
 
@@ -211,7 +212,7 @@ class DynamicSolver:
         tables, times, h, result = run.tables, run.times, self.h, self.result
         fresh_needed = False
         while True:
-            Jinv, frame0, fresh = self._loop_matrix(problem, times[i], fresh_needed)
+            Jinv, frame0, fresh = self._step_matrix(problem, times[i], fresh_needed)
             args = self._step_args
             if (args is None or args[0] is not problem or args[1] is not Jinv or args[2] != frame0
                     or args[3] != fresh):
@@ -246,6 +247,24 @@ class DynamicSolver:
                 fresh_needed = True
                 continue
             ms._raise_status(solver, status, norms, i, times, problem)
+
+    def _step_matrix(self, problem, t1, fresh_needed):
+        """:meth:`_loop_matrix`; where its matrix carries no co-rotational rate (no driven frame under the
+        co-rotational drive: W = 0), compiled_matrix's cache hit is taken here without its per-call work (the
+        rounding of W, ~3 µs of a DEM step)."""
+        solver = self.solver
+        ga = solver.alpha_settings
+        flags = (ga.corotationalDrive, ga.corotationalFrame)
+        memo = self._matrix_memo
+        if not fresh_needed and memo is not None and memo[0] is problem and memo[2] == flags:
+            cached = solver.cache.get(memo[1])
+            if cached is not None and (cached[2] if len(cached) > 2 else 0.0) == 0.0:
+                solver.stats.cache_hits += 1
+                return cached[0], cached[1], False
+        out = self._loop_matrix(problem, t1, fresh_needed)
+        self._matrix_memo = ((problem, (problem.key, self.h, "inverse"), flags)
+                             if problem.corotational_ints(ga)[0] != 2 else None)
+        return out
 
     def _loop_matrix(self, problem, t1, fresh_needed):
         """solver.compiled_matrix as _compiled_loop asks for it (with the co-rotational rate its matrix carries,
