@@ -616,7 +616,8 @@ def projection_work(nq, nc, pconst, P):
     for u in range(nlin):
         t_row[2 * nquad + u], t_b[2 * nquad + u] = cl_row[u], r_of[cl_j[u]]
     return (np.zeros((nr, nc)), np.zeros((nc, nr)), np.zeros((m, m)), np.zeros(m, dtype=np.int64), r_of,
-            np.zeros(m), t_row, t_b, np.zeros(2 * nquad + nlin))
+            np.zeros(m), t_row, t_b, np.zeros(2 * nquad + nlin), np.full(2 * nquad + nlin, np.nan), np.zeros((m, m)),
+            np.ones(nc, dtype=np.int64))
 
 
 @njit(cache=True)
@@ -671,9 +672,12 @@ def projection_factor(q, F, P, pconst, pw):
     coordinates), W = M_RR⁻¹ C_Rᵀ from C_q's sparse terms (nnz · nr) and the LU of the Schur complement
     S = [[0, C_Zᵀ], [C_Z, −C_R W]] ((nz + nc)², z the massless coordinates; M_RR regular: pconst's state > 0).
     Loops written out: a call per term costs more than its work (numba passes and reference-counts every
-    array of a call: 13 → 0.5 µs for W on pendulum-flexible)."""
+    array of a call: 13 → 0.5 µs for W on pendulum-flexible).
+    Rows of C_q whose terms kept their values since the last call (joints on node sets: most of C_q's terms)
+    keep their columns of W, and S before its LU (kept in pw[10]) its entries of such rows and columns: each
+    entry is summed over the same terms in the same order as from scratch, so the factors are bitwise the same."""
     state, Minv, R, Z = pconst
-    W, Wt, S, piv, r_of, y, t_row, t_b, t_c = pw
+    W, Wt, S, piv, r_of, y, t_row, t_b, t_c, t_prev, S0, changed = pw
     cq_j, cq_k, cq_coef = P[8], P[9], P[10]
     cl_coef, cl_fn = P[13], P[14]
     nc, nr, nz = W.shape[1], R.size, Z.size
@@ -683,24 +687,52 @@ def projection_factor(q, F, P, pconst, pw):
         t_c[2 * u + 1] = cq_coef[u] * q[cq_j[u]]
     for u in range(t_c.size - 2 * nquad):
         t_c[2 * nquad + u] = cl_coef[u] * F[cl_fn[u]]
-    Wt[:, :] = 0.0                     # Wᵀ[r] += C[r, j] M_RR⁻¹[j]: rows of the symmetric M_RR⁻¹, contiguous
+    changed[:] = 0
+    n_changed = 0
+    for t in range(t_c.size):          # a NaN never equals itself: such a row is always rebuilt
+        if not t_c[t] == t_prev[t]:
+            if changed[t_row[t]] == 0:
+                n_changed += 1
+            changed[t_row[t]] = 1
+            t_prev[t] = t_c[t]
+    if n_changed == 0:
+        S[:, :] = S0
+        _lu_in_place(S, piv)
+        return
+    for k in range(nc):                # Wᵀ[r] += C[r, j] M_RR⁻¹[j]: rows of the symmetric M_RR⁻¹, contiguous
+        if changed[k]:
+            Wt[k, :] = 0.0
     for t in range(t_c.size):
         b, row, c = t_b[t], t_row[t], t_c[t]
-        if b >= 0:
+        if b >= 0 and changed[row]:
             for a in range(nr):
                 Wt[row, a] += c * Minv[b, a]
     for a in range(nr):
         for k in range(nc):
             W[a, k] = Wt[k, a]
-    S[:, :] = 0.0                      # S[nz + r, nz:] −= C[r, j] W[j]; C_Z into its two blocks
+    for r in range(nc):                # S[nz + r, nz:] −= C[r, j] W[j]; C_Z into its two blocks
+        if changed[r]:
+            S0[nz + r, :] = 0.0
+            for a in range(nz):
+                S0[a, nz + r] = 0.0
+        else:
+            for k in range(nc):
+                if changed[k]:
+                    S0[nz + r, nz + k] = 0.0
     for t in range(t_c.size):
         b, row, c = t_b[t], t_row[t], t_c[t]
-        if b >= 0:
+        if changed[row]:
+            if b >= 0:
+                for k in range(nc):
+                    S0[nz + row, nz + k] -= c * W[b, k]
+            elif b <= -2:
+                S0[nz + row, -2 - b] += c
+                S0[-2 - b, nz + row] += c
+        elif b >= 0:
             for k in range(nc):
-                S[nz + row, nz + k] -= c * W[b, k]
-        elif b <= -2:
-            S[nz + row, -2 - b] += c
-            S[-2 - b, nz + row] += c
+                if changed[k]:
+                    S0[nz + row, nz + k] -= c * W[b, k]
+    S[:, :] = S0
     _lu_in_place(S, piv)
 
 

@@ -1040,6 +1040,11 @@ def _run_compiled(mbs, solver, basis, result, problem, state, times, tables, h, 
             _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
                            q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps)
             return
+        if progress is None and not checkpoints.every_steps and problem._rot[0] < 0:
+            # without frame reuse nothing is set per stretch (the Newton matrix is refreshed in the kernel): one call
+            # (20 cost 5 % of slider-crank-flexible in calls and per-call set-up; the kernel's rent-or-buy count of the
+            # stale matrix no longer restarts every twentieth of the run)
+            chunk = n_steps
         _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progress, wall_start, checkpoints,
                        q, v, a, acc, lam, selection, dwell, chunk, i, n_run, n_steps)
     finally:
