@@ -821,6 +821,33 @@ def _constant_block_inverse(P, beta_p, gamma_p, A0inv, state):
 
 
 @njit(cache=True)
+def _solve_rows(T, X):
+    """X ← T⁻¹X for a small T, by rows (LU with partial pivoting in place of T): np.linalg.solve's copies and
+    checks cost 5 µs on a 12 × 34 system of slider-crank-flexible's refresh, its arithmetic 1."""
+    s, m = X.shape
+    piv = np.empty(s, dtype=np.int64)
+    _lu_in_place(T, piv)
+    for c in range(s):
+        p = piv[c]
+        if p != c:
+            for i in range(m):
+                X[c, i], X[p, i] = X[p, i], X[c, i]
+    for r in range(s):
+        for k in range(r):
+            f = T[r, k]
+            for i in range(m):
+                X[r, i] -= f * X[k, i]
+    for r in range(s - 1, -1, -1):
+        for k in range(r + 1, s):
+            f = T[r, k]
+            for i in range(m):
+                X[r, i] -= f * X[k, i]
+        d = T[r, r]
+        for i in range(m):
+            X[r, i] /= d
+
+
+@njit(cache=True)
 def schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv):
     """J⁻¹ of :func:`iteration_matrix` from the constant A0⁻¹: the λ-Hessian as a Woodbury update on its few
     coordinates, the constraint rows as a Schur complement (nc × nc), ~nnz(C)·nq + nq²·nc + nc³ instead of
@@ -855,8 +882,12 @@ def schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv):
         rows = np.empty((s, nq))
         for a in range(s):
             rows[a] = A0inv[idx[a]]
-        T = np.eye(s) + E @ rows[:, idx]
-        X = np.linalg.solve(T, E @ rows)
+        X = E @ rows
+        T = np.eye(s)
+        for a in range(s):
+            for b in range(s):
+                T[a, b] += X[a, idx[b]]
+        _solve_rows(T, X)                 # X ← T⁻¹ E A0⁻¹[S, :]
         cols = np.empty((nq, s))
         for a in range(s):
             cols[:, a] = A0inv[:, idx[a]]
@@ -961,6 +992,9 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
      cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
     lu_row, lu_j = P[25], P[26]      # the loads linear in q, per distinct entry: lin (once per step)
     _linear_loads(F, active_fns, P, lin)
+    cl_val = np.empty(cl_row.size)   # the linear constraint terms at this step's F, once per step
+    for t in range(cl_row.size):
+        cl_val[t] = cl_coef[t] * F[cl_fn[t]]
     err_prev = np.inf
     refreshed = fresh
     norms[:] = 0.0
@@ -994,7 +1028,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             res[k] += cf * q[j] * lam[r]
         for t in range(cl_row.size):
             r, j = cl_row[t], cl_j[t]
-            cf = cl_coef[t] * F[cl_fn[t]]
+            cf = cl_val[t]
             c[r] += cf * q[j]
             res[j] += cf * lam[r]
         for t in range(cc_row.size):
