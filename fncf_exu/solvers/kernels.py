@@ -707,8 +707,14 @@ def projection_factor(q, F, P, pconst, pw):
         if b >= 0 and changed[row]:
             for a in range(nr):
                 Wt[row, a] += c * Minv[b, a]
+    n_ck = 0                           # the changed rows, as a list (piv is free until the LU)
+    for k in range(nc):
+        if changed[k]:
+            piv[n_ck] = k
+            n_ck += 1
     for a in range(nr):
-        for k in range(nc):
+        for u in range(n_ck):
+            k = piv[u]
             W[a, k] = Wt[k, a]
     for r in range(nc):                # S[nz + r, nz:] −= C[r, j] W[j]; C_Z into its two blocks
         if changed[r]:
@@ -716,9 +722,8 @@ def projection_factor(q, F, P, pconst, pw):
             for a in range(nz):
                 S0[a, nz + r] = 0.0
         else:
-            for k in range(nc):
-                if changed[k]:
-                    S0[nz + r, nz + k] = 0.0
+            for u in range(n_ck):
+                S0[nz + r, nz + piv[u]] = 0.0
     for t in range(t_c.size):
         b, row, c = t_b[t], t_row[t], t_c[t]
         if changed[row]:
@@ -729,9 +734,9 @@ def projection_factor(q, F, P, pconst, pw):
                 S0[nz + row, -2 - b] += c
                 S0[-2 - b, nz + row] += c
         elif b >= 0:
-            for k in range(nc):
-                if changed[k]:
-                    S0[nz + row, nz + k] -= c * W[b, k]
+            for u in range(n_ck):
+                k = piv[u]
+                S0[nz + row, nz + k] -= c * W[b, k]
     S[:, :] = S0
     _lu_in_place(S, piv)
 
