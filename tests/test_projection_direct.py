@@ -55,3 +55,31 @@ def test_direct_projection_matches_exact(name):
             assert np.abs(got - ref).max() <= 1e-11 * np.abs(ref).max()
         checked += 1
     assert checked == 4
+
+
+def test_factors_kept_across_steps_are_those_from_scratch():
+    """projection_factor keeps W's columns and S's entries of the rows of C_q whose terms kept their values (the
+    slider-crank's joints on node sets): along a run they are bitwise the factors built from scratch, and rows are
+    kept (the shortcut is taken)."""
+    scenario = SliderCrankFlexible()
+    mbs = slider_crank_flexible_system(scenario.rod.model(), scenario)
+    problem = mbs.problem(None)
+    P, nq, nc = problem.kernel_data(), problem.nq, problem.nc
+    pconst = kernels.projection_constants(P, nq, True)
+    off = GeneralizedAlpha(GeneralizedAlphaSettings(projectVelocityAcceleration=False), NewtonSettings())
+    h = 1e-4
+    q0, v0 = problem.initial_coordinates(0.0)
+    state = off.initial_state(problem, 0.0, q0, v0)
+    kept = kernels.projection_work(nq, nc, pconst, P)
+    n_kept = []
+    for k in range(1, 41):
+        state = off.step(problem, state, h, k, t1=k * h)
+        q = np.asarray(state.q, dtype=float)
+        F = np.ascontiguousarray(problem.F(k * h), dtype=float)
+        kernels.projection_factor(q, F, P, pconst, kept)
+        fresh = kernels.projection_work(nq, nc, pconst, P)
+        kernels.projection_factor(q, F, P, pconst, fresh)
+        n_kept.append(nc - int(kept[11].sum()))
+        for a, b in ((kept[0], fresh[0]), (kept[2], fresh[2]), (kept[3], fresh[3])):   # W, LU of S, pivots
+            assert np.array_equal(a, b)
+    assert n_kept[0] == 0 and min(n_kept[1:]) > 0          # the first call builds all, later ones keep rows
