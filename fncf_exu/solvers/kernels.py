@@ -614,7 +614,8 @@ def projection_work(nq, nc, pconst, P):
     for u in range(nlin):
         t_row[2 * nquad + u], t_b[2 * nquad + u] = cl_row[u], r_of[cl_j[u]]
     return (np.zeros((nr, nc)), np.zeros((nc, nr)), np.zeros((m, m)), np.zeros(m, dtype=np.int64), r_of,
-            np.zeros(m), t_row, t_b, np.zeros(2 * nquad + nlin))
+            np.zeros(m), t_row, t_b, np.zeros(2 * nquad + nlin), np.full(2 * nquad + nlin, np.nan), np.zeros((m, m)),
+            np.ones(nc, dtype=np.int64))
 
 
 @njit(cache=True)
@@ -669,9 +670,12 @@ def projection_factor(q, F, P, pconst, pw):
     coordinates), W = M_RR⁻¹ C_Rᵀ from C_q's sparse terms (nnz · nr) and the LU of the Schur complement
     S = [[0, C_Zᵀ], [C_Z, −C_R W]] ((nz + nc)², z the massless coordinates; M_RR regular: pconst's state > 0).
     Loops written out: a call per term costs more than its work (numba passes and reference-counts every
-    array of a call: 13 → 0.5 µs for W on pendulum-flexible)."""
+    array of a call: 13 → 0.5 µs for W on pendulum-flexible).
+    Rows of C_q whose terms kept their values since the last call (joints on node sets: most of C_q's terms)
+    keep their columns of W, and S before its LU (kept in pw[10]) its entries of such rows and columns: each
+    entry is summed over the same terms in the same order as from scratch, so the factors are bitwise the same."""
     state, Minv, R, Z = pconst
-    W, Wt, S, piv, r_of, y, t_row, t_b, t_c = pw
+    W, Wt, S, piv, r_of, y, t_row, t_b, t_c, t_prev, S0, changed = pw
     cq_j, cq_k, cq_coef = P[8], P[9], P[10]
     cl_coef, cl_fn = P[13], P[14]
     nc, nr, nz = W.shape[1], R.size, Z.size
@@ -681,24 +685,57 @@ def projection_factor(q, F, P, pconst, pw):
         t_c[2 * u + 1] = cq_coef[u] * q[cq_j[u]]
     for u in range(t_c.size - 2 * nquad):
         t_c[2 * nquad + u] = cl_coef[u] * F[cl_fn[u]]
-    Wt[:, :] = 0.0                     # Wᵀ[r] += C[r, j] M_RR⁻¹[j]: rows of the symmetric M_RR⁻¹, contiguous
+    changed[:] = 0
+    n_changed = 0
+    for t in range(t_c.size):          # a NaN never equals itself: such a row is always rebuilt
+        if not t_c[t] == t_prev[t]:
+            if changed[t_row[t]] == 0:
+                n_changed += 1
+            changed[t_row[t]] = 1
+            t_prev[t] = t_c[t]
+    if n_changed == 0:
+        S[:, :] = S0
+        _lu_in_place(S, piv)
+        return
+    for k in range(nc):                # Wᵀ[r] += C[r, j] M_RR⁻¹[j]: rows of the symmetric M_RR⁻¹, contiguous
+        if changed[k]:
+            Wt[k, :] = 0.0
     for t in range(t_c.size):
         b, row, c = t_b[t], t_row[t], t_c[t]
-        if b >= 0:
+        if b >= 0 and changed[row]:
             for a in range(nr):
                 Wt[row, a] += c * Minv[b, a]
+    n_ck = 0                           # the changed rows, as a list (piv is free until the LU)
+    for k in range(nc):
+        if changed[k]:
+            piv[n_ck] = k
+            n_ck += 1
     for a in range(nr):
-        for k in range(nc):
+        for u in range(n_ck):
+            k = piv[u]
             W[a, k] = Wt[k, a]
-    S[:, :] = 0.0                      # S[nz + r, nz:] −= C[r, j] W[j]; C_Z into its two blocks
+    for r in range(nc):                # S[nz + r, nz:] −= C[r, j] W[j]; C_Z into its two blocks
+        if changed[r]:
+            S0[nz + r, :] = 0.0
+            for a in range(nz):
+                S0[a, nz + r] = 0.0
+        else:
+            for u in range(n_ck):
+                S0[nz + r, nz + piv[u]] = 0.0
     for t in range(t_c.size):
         b, row, c = t_b[t], t_row[t], t_c[t]
-        if b >= 0:
-            for k in range(nc):
-                S[nz + row, nz + k] -= c * W[b, k]
-        elif b <= -2:
-            S[nz + row, -2 - b] += c
-            S[-2 - b, nz + row] += c
+        if changed[row]:
+            if b >= 0:
+                for k in range(nc):
+                    S0[nz + row, nz + k] -= c * W[b, k]
+            elif b <= -2:
+                S0[nz + row, -2 - b] += c
+                S0[-2 - b, nz + row] += c
+        elif b >= 0:
+            for u in range(n_ck):
+                k = piv[u]
+                S0[nz + row, nz + k] -= c * W[b, k]
+    S[:, :] = S0
     _lu_in_place(S, piv)
 
 
@@ -787,6 +824,33 @@ def _constant_block_inverse(P, beta_p, gamma_p, A0inv, state):
 
 
 @njit(cache=True)
+def _solve_rows(T, X):
+    """X ← T⁻¹X for a small T, by rows (LU with partial pivoting in place of T): np.linalg.solve's copies and
+    checks cost 5 µs on a 12 × 34 system of slider-crank-flexible's refresh, its arithmetic 1."""
+    s, m = X.shape
+    piv = np.empty(s, dtype=np.int64)
+    _lu_in_place(T, piv)
+    for c in range(s):
+        p = piv[c]
+        if p != c:
+            for i in range(m):
+                X[c, i], X[p, i] = X[p, i], X[c, i]
+    for r in range(s):
+        for k in range(r):
+            f = T[r, k]
+            for i in range(m):
+                X[r, i] -= f * X[k, i]
+    for r in range(s - 1, -1, -1):
+        for k in range(r + 1, s):
+            f = T[r, k]
+            for i in range(m):
+                X[r, i] -= f * X[k, i]
+        d = T[r, r]
+        for i in range(m):
+            X[r, i] /= d
+
+
+@njit(cache=True)
 def schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv):
     """J⁻¹ of :func:`iteration_matrix` from the constant A0⁻¹: the λ-Hessian as a Woodbury update on its few
     coordinates, the constraint rows as a Schur complement (nc × nc), ~nnz(C)·nq + nq²·nc + nc³ instead of
@@ -821,8 +885,12 @@ def schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv):
         rows = np.empty((s, nq))
         for a in range(s):
             rows[a] = A0inv[idx[a]]
-        T = np.eye(s) + E @ rows[:, idx]
-        X = np.linalg.solve(T, E @ rows)
+        X = E @ rows
+        T = np.eye(s)
+        for a in range(s):
+            for b in range(s):
+                T[a, b] += X[a, idx[b]]
+        _solve_rows(T, X)                 # X ← T⁻¹ E A0⁻¹[S, :]
         cols = np.empty((nq, s))
         for a in range(s):
             cols[:, a] = A0inv[:, idx[a]]
@@ -927,6 +995,9 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
      cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
     lu_row, lu_j = P[25], P[26]      # the loads linear in q, per distinct entry: lin (once per step)
     _linear_loads(F, active_fns, P, lin)
+    cl_val = np.empty(cl_row.size)   # the linear constraint terms at this step's F, once per step
+    for t in range(cl_row.size):
+        cl_val[t] = cl_coef[t] * F[cl_fn[t]]
     err_prev = np.inf
     refreshed = fresh
     norms[:] = 0.0
@@ -960,7 +1031,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
             res[k] += cf * q[j] * lam[r]
         for t in range(cl_row.size):
             r, j = cl_row[t], cl_j[t]
-            cf = cl_coef[t] * F[cl_fn[t]]
+            cf = cl_val[t]
             c[r] += cf * q[j]
             res[j] += cf * lam[r]
         for t in range(cc_row.size):
