@@ -171,7 +171,7 @@ def projection_matrix(q, F, P, A):
 
 
 def split_columns(Pc, nq, dense_fraction=0.25, woodbury=None):
-    """``Pc`` as (D, D rows, D columns, D rows < nq, sparse rows, columns, values, sparse rows < nq): the
+    """``Pc`` as (Dᵀ, D rows, D columns, D rows < nq, sparse rows, columns, values, sparse rows < nq): the
     columns that are dense in more than ``dense_fraction`` of the rows, on the rows dense in more than that
     fraction of them, as one dense block; the other entries as a row-sorted list (q rows first). At the
     template's frame (ρ = (1, 0)) half of the bilinear constraints' columns hold only round-off (≤ 1e-16
@@ -185,7 +185,7 @@ def split_columns(Pc, nq, dense_fraction=0.25, woodbury=None):
     s_row, s_col = np.nonzero(rest)                           # row-major: q rows first
     if woodbury is None:                # no ρ-column correction: the kernel sweeps
         woodbury = (np.zeros((0, Pc.shape[0])), np.zeros((0, Pc.shape[1])), np.zeros(0))
-    return (np.ascontiguousarray(Pc[np.ix_(rows, cols)]), rows.astype(np.int64), cols.astype(np.int64),
+    return (np.ascontiguousarray(Pc[np.ix_(rows, cols)].T), rows.astype(np.int64), cols.astype(np.int64),
             int(np.sum(rows < nq)), s_row.astype(np.int64), s_col.astype(np.int64),
             np.ascontiguousarray(Pc[s_row, s_col]), int(np.sum(s_row < nq))) + tuple(woodbury)
 
@@ -284,20 +284,21 @@ def _scatter_blocks(out, pk, pb, top, upper, lower, Sinv):
 
 @njit(cache=True)
 def _apply_columns(split, g, d, gd, q_only):
-    """d = Pc g (rows < nq only if ``q_only``) with the split of :func:`split_columns`; ``gd``: work (≥ nq + nc)."""
-    D, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split[:8]
+    """d = Pc g (rows < nq only if ``q_only``) with the split of :func:`split_columns`; ``gd``: work."""
+    Dt, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split[:8]
     nd = n_dq if q_only else d_rows.size
     ns = n_sq if q_only else s_row.size
-    m = d_cols.size
-    gsel = gd[:m]
-    y = gd[m:m + nd]
-    for j in range(m):
-        gsel[j] = g[d_cols[j]]
     d[:] = 0.0
-    if nd > 0 and m > 0:
-        np.dot(D[:nd], gsel, y)          # BLAS: a written-out loop does not vectorise here (3× slower)
-        for i in range(nd):
-            d[d_rows[i]] = y[i]
+    y = gd[:nd]
+    y[:] = 0.0
+    for j in range(d_cols.size):           # axpy on contiguous rows of Dᵀ: vectorised, no BLAS call overhead
+        gj = g[d_cols[j]]
+        if gj != 0.0:
+            row = Dt[j]
+            for i in range(nd):
+                y[i] += row[i] * gj
+    for i in range(nd):
+        d[d_rows[i]] = y[i]
     for t in range(ns):
         d[s_row[t]] += s_val[t] * g[s_col[t]]
 
@@ -305,21 +306,23 @@ def _apply_columns(split, g, d, gd, q_only):
 @njit(cache=True)
 def _lam_block(split, g, out, gd, nq):
     """out[k] = Pc[nq:] g[k], k = 0, 1 (the multiplier rows) with the split of :func:`split_columns`, in one
-    BLAS call; ``gd``: work (≥ 2 (nc + dense columns))."""
-    D, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split[:8]
+    pass; ``gd``: work."""
+    Dt, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split[:8]
     nd = d_rows.size - n_dq
-    m = d_cols.size
-    out[:, :] = 0.0
-    if nd > 0 and m > 0:
-        G = gd[:2 * m].reshape((m, 2))
-        Y = gd[2 * m:2 * m + 2 * nd].reshape((nd, 2))
-        for j in range(m):
-            G[j, 0] = g[0, d_cols[j]]
-            G[j, 1] = g[1, d_cols[j]]
-        np.dot(D[n_dq:], G, Y)
+    y0 = gd[:nd]
+    y1 = gd[nd:2 * nd]
+    y0[:] = 0.0
+    y1[:] = 0.0
+    for j in range(d_cols.size):
+        g0, g1 = g[0, d_cols[j]], g[1, d_cols[j]]
+        row = Dt[j, n_dq:]
         for i in range(nd):
-            out[0, d_rows[n_dq + i] - nq] = Y[i, 0]
-            out[1, d_rows[n_dq + i] - nq] = Y[i, 1]
+            y0[i] += row[i] * g0
+            y1[i] += row[i] * g1
+    out[:, :] = 0.0
+    for i in range(nd):
+        out[0, d_rows[n_dq + i] - nq] = y0[i]
+        out[1, d_rows[n_dq + i] - nq] = y1[i]
     for t in range(n_sq, s_row.size):
         out[0, s_row[t] - nq] += s_val[t] * g[0, s_col[t]]
         out[1, s_row[t] - nq] += s_val[t] * g[1, s_col[t]]
@@ -470,7 +473,7 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
     nq, nc = x.size, g.size
     phi = np.arctan2(q[rot_s], q[rot_c]) - frame_p if rot_c >= 0 else 0.0
     rows = nq + nc if g_of == 1 else nq
-    gd = np.empty(2 * (nq + 2 * nc))      # work of _apply_columns and _lam_block
+    gd = np.empty(nq + nc)
     prev = np.inf
     gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
     col = split[8]
@@ -1617,10 +1620,10 @@ def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, n_functions, dense_
                 if i < nq:
                     n_sq += 1
                 t += 1
-    D = np.empty((nr_d, nc_d))
-    for b in range(nr_d):
-        for a in range(nc_d):
-            D[b, a] = Pc[rows[b], cols[a]]
+    Dt = np.empty((nc_d, nr_d))
+    for a in range(nc_d):
+        for b in range(nr_d):
+            Dt[a, b] = Pc[rows[b], cols[a]]
     n_dq = 0
     for i in rows:
         if i < nq:
@@ -1632,7 +1635,7 @@ def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, n_functions, dense_
         wc[1, i] = Ainv[i, rot_s]
     nc = n - nq
     memo = np.full(nq + n_functions + 4 * nc + 16, np.nan)
-    return (D, rows, cols, n_dq, s_row, s_col, s_val, n_sq, wc, A_ct.copy(), memo)
+    return (Dt, rows, cols, n_dq, s_row, s_col, s_val, n_sq, wc, A_ct.copy(), memo)
 
 
 @njit(cache=True)
