@@ -35,8 +35,9 @@ from pymunk._chipmunk import ffi as _ffi, lib as _lib
 from fncf_exu.coupling.contact_mapping import ContactMapper
 from fncf_exu.coupling.energy_audit import EnergyBooks
 from fncf_exu.errors import SettingsError
-from fncf_exu.rotor.drum import (DEFAULT_ITERATIONS, ROTOR, _add_spheres, _add_wall, _new_space, _rotor_shapes)
+from fncf_exu.rotor.drum import (DEFAULT_ITERATIONS, _add_spheres, _add_wall, _new_space, _rotor_shapes)
 from fncf_exu.rotor import two_way_kernels as K
+from fncf_exu.system.step_kernels import hold
 from fncf_exu.rotor.mesher import paddle_frame
 
 COUPLINGS = ("rigid", "one-way", "two-way")
@@ -255,7 +256,7 @@ class CoupledDrum:
         self._refresh_rows()
         # other expected body ids: the call reads pymunk's batches (read-only) and stops before anything else
         other_ids = np.zeros(self._ids.size + 1, dtype=np.int64)
-        held = K.hold((other_ids,) + self._after_tuple()[1:])
+        held = hold((other_ids,) + self._after_tuple()[1:])
         for placed in (self._no_placed, self._place_out[:2, 10:15]):     # none placed, and a slice of the placed
             args = (np.zeros((n, 2)), np.zeros(n), self._proxy_row, self._no_rows, placed,
                     *(x.copy() for x in self._states_next), self._points.copy(), self._impulses.copy(),
@@ -275,14 +276,14 @@ class CoupledDrum:
     def _after_held(self):
         """:meth:`_after_tuple`, held (rebuilt with the body rows or the geometry)."""
         if self._after_args is None:
-            self._after_args = K.hold(self._after_tuple())
+            self._after_args = hold(self._after_tuple())
         return self._after_args
 
     def _near_held(self):
         """near_and_place's fixed arguments, held (rebuilt with the geometry or the neighbour correction)."""
         correction = bool(self.neighbour_correction)
         if self._near_hold is None or self._near_hold[0] != correction:
-            self._near_hold = (correction, K.hold((self.dt, *self._near_args, N_COLOURS, *self._place_args,
+            self._near_hold = (correction, hold((self.dt, *self._near_args, N_COLOURS, *self._place_args,
                                                    correction, OFFSET_FACTOR, LEVER, *self._g, MIN_MOBILITY,
                                                    self._grid)))
         return self._near_hold[1]

@@ -625,45 +625,10 @@ def batch_records(out, floats):
 
 # ---- the per-step kernels with their fixed arguments held natively ---------------------------------------------
 # Unboxing ~40 arguments costs ~3 µs a call (of an after-step call's ~12); a StructRef holding the fixed ones (a
-# tuple, built once) unboxes as one object. Here, next to the kernels it calls: numba's cache of a kernel does not
-# notice changes in another module's kernels.
+# tuple, built once by system/step_kernels.hold) unboxes as one object. The kernels stay here, next to the kernels they
+# call: numba's cache of a kernel does not notice changes in another module's kernels.
 from numba.core import types as _types  # noqa: E402
-from numba.core.extending import overload as _overload  # noqa: E402
-from numba.experimental import structref as _structref  # noqa: E402
 
-
-@_structref.register
-class HeldType(_types.StructRef):
-    def preprocess_fields(self, fields):
-        return tuple((name, _types.unliteral(typ)) for name, typ in fields)
-
-
-class Held(_structref.StructRefProxy):
-    """A kernel's fixed arguments (a tuple; the arrays are shared, not copied)."""
-
-
-_structref.define_boxing(HeldType, Held)
-
-
-def _new_held(args):
-    raise NotImplementedError
-
-
-@_overload(_new_held)
-def _new_held_impl(args):
-    held_type = HeldType(fields=[("args", args)])
-
-    def impl(args):
-        st = _structref.new(held_type)
-        st.args = args
-        return st
-    return impl
-
-
-@njit(cache=True)
-def hold(args):
-    """The Held of ``args`` (a tuple)."""
-    return _new_held(args)
 
 
 @njit(cache=True)
