@@ -149,6 +149,23 @@ def same(a, b):
     return True
 
 
+
+@njit(cache=True, inline="always")
+def _closest_candidate(px, py, cand, n_candidates, a, e, e2):
+    """(edge, its parameter s) of the candidate edge nearest to (px, py); inlined: no call per search."""
+    best, best_gap, best_s = -1, np.inf, 0.0
+    for j in range(n_candidates):
+        k = cand[j]
+        rx = px - a[k, 0]
+        ry = py - a[k, 1]
+        s = min(max((rx * e[k, 0] + ry * e[k, 1]) / e2[k], 0.0), 1.0)
+        gx = rx - s * e[k, 0]
+        gy = ry - s * e[k, 1]
+        g = gx * gx + gy * gy
+        if g < best_gap:
+            best, best_gap, best_s = k, g, s
+    return best, best_s
+
 @njit(cache=True)
 def nearest_edge(px, py, a, e, e2, midpoints, n_candidates):
     """(edge, s) of the nearest boundary edge among the n_candidates with the nearest midpoints (ContactMapper)."""
@@ -167,18 +184,7 @@ def nearest_edge(px, py, a, e, e2, midpoints, n_candidates):
                 j -= 1
             cd[j] = d
             cand[j] = k
-    best, best_gap, best_s = -1, np.inf, 0.0
-    for j in range(n_candidates):
-        k = cand[j]
-        rx = px - a[k, 0]
-        ry = py - a[k, 1]
-        s = min(max((rx * e[k, 0] + ry * e[k, 1]) / e2[k], 0.0), 1.0)
-        gx = rx - s * e[k, 0]
-        gy = ry - s * e[k, 1]
-        g = gx * gx + gy * gy
-        if g < best_gap:
-            best, best_gap, best_s = k, g, s
-    return best, best_s
+    return _closest_candidate(px, py, cand, n_candidates, a, e, e2)
 
 
 def edge_grid(midpoints, cells=12):
@@ -251,18 +257,7 @@ def nearest_edge_grid(px, py, a, e, e2, midpoints, n_candidates, grid):
         if cand[last] >= 0 and bound > 0 and cd[last] < bound * bound:
             break
         ring += 1
-    best, best_gap, best_s = -1, np.inf, 0.0
-    for j in range(n_candidates):
-        k = cand[j]
-        rx = px - a[k, 0]
-        ry = py - a[k, 1]
-        s = min(max((rx * e[k, 0] + ry * e[k, 1]) / e2[k], 0.0), 1.0)
-        gx = rx - s * e[k, 0]
-        gy = ry - s * e[k, 1]
-        g = gx * gx + gy * gy
-        if g < best_gap:
-            best, best_gap, best_s = k, g, s
-    return best, best_s
+    return _closest_candidate(px, py, cand, n_candidates, a, e, e2)
 
 
 @njit(cache=True)
