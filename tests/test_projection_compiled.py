@@ -76,7 +76,8 @@ def test_compiled_projection_matches_exact(loaded_states):
             for level in range(2):
                 kernels._project_level(vx if level == 0 else ax, lam_x, level, q, vx, ax, F, F1, F2, P, sp,
                                        frame[0], problem._rot[0], problem._rot[1], px[qsel], py[qsel],
-                                       px[csel] - nq, py[csel] - nq, 2, True, accx, c_acc, g, d)
+                                       px[csel] - nq, py[csel] - nq, 2, True, accx, c_acc, g, d,
+                                       kernels.projection_level_work(nq, nc))
             for x, x_e in ((vx, v_e), (ax, a_e), (accx, acc_e)):
                 assert np.max(np.abs(x - x_e)) <= 1e-13 * np.max(np.abs(x_e))
         # λ takes the multiplier rows of the template's Pc, not refined: the split must not change it

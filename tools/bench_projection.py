@@ -90,7 +90,7 @@ def compiled_projection(solver, problem, t1, q, v, a, acc, lam, c_acc, sweeps):
     for level in range(2):
         kernels._project_level(v if level == 0 else a, lam, level, q, v, a, F, F1, F2, P, split, frame[0],
                                problem._rot[0], problem._rot[1], px[qsel], py[qsel], px[csel] - nq, py[csel] - nq,
-                               sweeps, True, acc, c_acc, g, d)
+                               sweeps, True, acc, c_acc, g, d, kernels.projection_level_work(nq, nc))
 
 
 def main(argv=None):

@@ -28,9 +28,13 @@ STALE_REMAINING = 1e-3
 # where M has no well-conditioned regular block (the 3d form's near-massless coordinates) the projection refines
 # with a stale full inverse instead, rebuilt once a sweep contracts less than this
 PROJECTION_REBUILD_CONTRACTION = 0.5
+# a per-step helper that allocates nothing and returns no array is compiled without reference counting: numba
+# increfs and decrefs every array argument of a callee that branches (P alone holds 28): ~0.4 µs a call, most of the
+# projection's cost on a small active set
+leaf = njit(cache=True, _nrt=False)
 
 
-@njit(cache=True)
+@leaf
 def _linear_loads(F, active_fns, P, lin):
     """lin[u] = Σ_f F_f coef over the terms of entry u (P[27]) of the loads linear in q."""
     ql_coef, ql_ptr, term_entry = P[20], P[21], P[27]
@@ -47,7 +51,7 @@ def constraint_max(q, F, P, nc):
     return _constraint_max(q, F, P, np.empty(nc))
 
 
-@njit(cache=True)
+@leaf
 def _constraint_max(q, F, P, c):
     """max |c(q)|; ``c``: work array (nc)."""
     nc = c.size
@@ -98,7 +102,7 @@ def iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J):
         J[j, r] += cf
 
 
-@njit(cache=True)
+@leaf
 def _velocity_rows(q, v, F, F1, P, out):
     """out = C_q(q) v + ∂c/∂t: the velocity-level constraints."""
     cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
@@ -115,7 +119,7 @@ def _velocity_rows(q, v, F, F1, P, out):
         out[cc_row[t]] += cc_coef[t] * F1[cc_fn[t]]
 
 
-@njit(cache=True)
+@leaf
 def _acceleration_rows(q, v, a, F, F1, F2, P, out):
     """out = c̈ = C_q q̈ + q̇ᵀH q̇ + 2 ∂C_q/∂t q̇ + ∂²c/∂t²: the acceleration-level constraints."""
     cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
@@ -132,7 +136,7 @@ def _acceleration_rows(q, v, a, F, F1, F2, P, out):
         out[cc_row[t]] += cc_coef[t] * F2[cc_fn[t]]
 
 
-@njit(cache=True)
+@leaf
 def _level_rows(g_of, q, v, x, F, F1, F2, P, g):
     """g = the velocity (g_of 0, x = q̇) or acceleration (g_of 1, x = q̈) constraints; returns (|g|∞, |x|∞)."""
     if g_of == 0:
@@ -282,7 +286,7 @@ def _scatter_blocks(out, pk, pb, top, upper, lower, Sinv):
             out[pb[a], pb[b]] = Sinv[a, b]
 
 
-@njit(cache=True)
+@leaf
 def _apply_columns(split, g, d, gd, q_only):
     """d = Pc g (rows < nq only if ``q_only``) with the split of :func:`split_columns`; ``gd``: work."""
     Dt, d_rows, d_cols, n_dq, s_row, s_col, s_val, n_sq = split[:8]
@@ -303,7 +307,7 @@ def _apply_columns(split, g, d, gd, q_only):
         d[s_row[t]] += s_val[t] * g[s_col[t]]
 
 
-@njit(cache=True)
+@leaf
 def _lam_block(split, g, out, gd, nq):
     """out[k] = Pc[nq:] g[k], k = 0, 1 (the multiplier rows) with the split of :func:`split_columns`, in one
     pass; ``gd``: work."""
@@ -328,14 +332,14 @@ def _lam_block(split, g, out, gd, nq):
         out[1, s_row[t] - nq] += s_val[t] * g[1, s_col[t]]
 
 
-@njit(cache=True)
-def _invert_small(K):
-    """K⁻¹ in place (Gauss-Jordan, partial pivoting): a 4×4 without a LAPACK call."""
+@leaf
+def _invert_small(K, W):
+    """K⁻¹ in place (Gauss-Jordan, partial pivoting): a 4×4 without a LAPACK call; W: work (n, 2n)."""
     n = K.shape[0]
-    W = np.zeros((n, 2 * n))
-    W[:, :n] = K
     for i in range(n):
-        W[i, n + i] = 1.0
+        for k in range(n):
+            W[i, k] = K[i, k]
+            W[i, n + k] = 1.0 if k == i else 0.0
     for c in range(n):
         p = c
         for r in range(c + 1, n):
@@ -352,16 +356,19 @@ def _invert_small(K):
                 f = W[r, c]
                 for k in range(2 * n):
                     W[r, k] -= f * W[c, k]
-    K[:, :] = W[:, n:]
+    for i in range(n):
+        for k in range(n):
+            K[i, k] = W[i, n + k]
 
 
-@njit(cache=True)
-def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
+@leaf
+def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd, wk):
     """The rank-4 correction of the template's inverse, in the template's frame: with ΔA = U Vᵀ,
     U = [e_ρ, w], V = [w, e_ρ], w = [0; ΔC_ρ] (ΔC_ρ: the ρ columns of R_cᵀ C_q(q) R_q − C_q(template)),
     A⁻¹ b = A_t⁻¹ b − A_t⁻¹ U y, y = (I + Vᵀ A_t⁻¹ U)⁻¹ Vᵀ A_t⁻¹ b, b = [0; −g]: g becomes g + ΔC_ρ y_w
     in place and A_t⁻¹[:, ρ] y_ρ (returned y[:2]) adds to the applied columns. The 4×4 system depends on
-    (q, F) only: memoised on them (the acceleration level reuses the velocity level's)."""
+    (q, F) only: memoised on them (the acceleration level reuses the velocity level's). ``wk``: work
+    (4 + 2 nc + 32): y (4) on return, then C and the 4×4 inversion's."""
     col, ct, memo = split[8], split[9], split[10]
     nq = q.size
     nc = g.size
@@ -384,9 +391,12 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
     K = memo[nk + 4 * nc:].reshape((4, 4))
     if not same:
         if nk == nq + F.size:
-            memo[:nq] = q
-            memo[nq:nk] = F
-        C = np.zeros((2, nc))         # C_q(q)[:, ρ]ᵀ, then in the template's frame: R_cᵀ C_q R_q (ρ is one pair)
+            for i in range(nq):          # written out: an array assignment needs numba's runtime
+                memo[i] = q[i]
+            for i in range(F.size):
+                memo[nq + i] = F[i]
+        C = wk[4:4 + 2 * nc].reshape((2, nc))   # C_q(q)[:, ρ]ᵀ, then in the template's frame: R_cᵀ C_q R_q
+        C[:, :] = 0.0
         for t in range(cq_row.size):
             r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
             if j == rot_c:
@@ -428,7 +438,7 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
         K[0, 2], K[0, 3], K[1, 2], K[1, 3] = ww00, ww01, ww10, ww11                 # w_aᵀ A⁻¹ w_b
         K[2, 0], K[2, 1], K[3, 0], K[3, 1] = col[0, rot_c], col[1, rot_c], col[0, rot_s], col[1, rot_s]  # e_aᵀ A⁻¹ e_b
         K[2, 2], K[2, 3], K[3, 2], K[3, 3] = we00 + 1.0, we10, we01, we11 + 1.0      # e_aᵀ A⁻¹ w_b
-        _invert_small(K)                # kept inverted: applied twice per step
+        _invert_small(K, wk[4 + 2 * nc:4 + 2 * nc + 32].reshape((4, 8)))     # kept inverted: applied twice per step
     hw0, hw1, cw0, cw1 = 0.0, 0.0, 0.0, 0.0
     for i in range(nc):
         gi = g[i]
@@ -436,15 +446,14 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd):
         hw1 += h[1, i] * gi
         cw0 += col[0, nq + i] * gi
         cw1 += col[1, nq + i] * gi
-    y = np.empty(4)
+    y = wk[:4]
     for a in range(4):
         y[a] = -(K[a, 0] * hw0 + K[a, 1] * hw1 + K[a, 2] * cw0 + K[a, 3] * cw1)
     for i in range(nc):
         g[i] += y[2] * dC[0, i] + y[3] * dC[1, i]
-    return y
 
 
-@njit(cache=True)
+@leaf
 def _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, qpx, qpy, cpx, cpy):
     """Rotate the solve d back into the current frame and subtract it: x, and at the acceleration level acc
     (acc follows q̈) and λ."""
@@ -463,17 +472,25 @@ def _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, qpx, qpy, cpx, 
 
 
 @njit(cache=True)
+def projection_level_work(nq, nc):
+    """The work array of :func:`_project_level`."""
+    return np.empty(nq + nc + 4 + 2 * nc + 32)
+
+
+@leaf
 def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
-                   with_lam, acc, c_acc, g, d):
+                   with_lam, acc, c_acc, g, d, wk):
     """One mass-orthogonal projection: x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)], g the
     velocity (g_of 0) or acceleration (g_of 1) constraints; at the acceleration level μ corrects λ and acc
     follows q̈. ``split``: the cached Pc of :func:`split_columns`. Returns the last |g|∞ and whether the sweeps
     stagnated (a stale Pc). With the ρ columns of ``split`` (:func:`woodbury_columns`) one exact solve:
-    the template's inverse plus the rank-4 (Woodbury) correction of the ρ columns of C_q, no sweeps."""
+    the template's inverse plus the rank-4 (Woodbury) correction of the ρ columns of C_q, no sweeps.
+    ``wk``: work (:func:`projection_level_work`)."""
     nq, nc = x.size, g.size
     phi = np.arctan2(q[rot_s], q[rot_c]) - frame_p if rot_c >= 0 else 0.0
     rows = nq + nc if g_of == 1 else nq
-    gd = np.empty(nq + nc)
+    gd = wk[:nq + nc]
+    wy = wk[nq + nc:]
     prev = np.inf
     gmax, xmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)
     col = split[8]
@@ -482,7 +499,8 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
             return gmax, False
         if phi != 0.0:
             _rotate(g, cpx, cpy, -phi)
-        y = _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd)
+        _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd, wy)
+        y = wy[:4]
         _apply_columns(split, g, d[:rows], gd, g_of == 0)
         for i in range(rows):
             d[i] += y[0] * col[0, i] + y[1] * col[1, i]
@@ -507,7 +525,7 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
     return gmax, False
 
 
-@njit(cache=True)
+@leaf
 def _transpose_times(q, mu, F, P, out):
     """out = C_q(q)ᵀ μ."""
     cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
@@ -621,7 +639,7 @@ def projection_work(nq, nc, pconst, P):
             np.ones(nc, dtype=np.int64))
 
 
-@njit(cache=True)
+@leaf
 def _lu_in_place(S, piv):
     """LU with partial pivoting of a small dense S, in place (no LAPACK call, no allocation)."""
     n = S.shape[0]
@@ -648,7 +666,7 @@ def _lu_in_place(S, piv):
                 S[r, c] = 0.0
 
 
-@njit(cache=True)
+@leaf
 def _lu_solve(S, piv, y):
     n = S.shape[0]
     for c in range(n):
@@ -667,7 +685,14 @@ def _lu_solve(S, piv, y):
         y[r] = s / S[r, r]
 
 
-@njit(cache=True)
+@leaf
+def _copy_square(src, dst):
+    for i in range(src.shape[0]):
+        for k in range(src.shape[1]):
+            dst[i, k] = src[i, k]
+
+
+@leaf
 def projection_factor(q, F, P, pconst, pw):
     """The exact projection's factors at q, once per step for both levels: with M_RR⁻¹ constant (natural
     coordinates), W = M_RR⁻¹ C_Rᵀ from C_q's sparse terms (nnz · nr) and the LU of the Schur complement
@@ -697,7 +722,7 @@ def projection_factor(q, F, P, pconst, pw):
             changed[t_row[t]] = 1
             t_prev[t] = t_c[t]
     if n_changed == 0:
-        S[:, :] = S0
+        _copy_square(S0, S)
         _lu_in_place(S, piv)
         return
     for k in range(nc):                # Wᵀ[r] += C[r, j] M_RR⁻¹[j]: rows of the symmetric M_RR⁻¹, contiguous
@@ -738,11 +763,11 @@ def projection_factor(q, F, P, pconst, pw):
             for u in range(n_ck):
                 k = piv[u]
                 S0[nz + row, nz + k] -= c * W[b, k]
-    S[:, :] = S0
+    _copy_square(S0, S)
     _lu_in_place(S, piv)
 
 
-@njit(cache=True)
+@leaf
 def _project_level_direct(x, lam, g_of, q, v, F, F1, F2, P, pconst, pw, with_lam, acc, c_acc, g):
     """x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)] in one exact solve with the factors of
     :func:`projection_factor`: S [Δx_Z; μ] = [0; −g], Δx_R = −W μ; at the acceleration level μ corrects λ
@@ -774,7 +799,7 @@ def _project_level_direct(x, lam, g_of, q, v, F, F1, F2, P, pconst, pw, with_lam
             lam[i] += y[nz + i]
 
 
-@njit(cache=True)
+@leaf
 def _rotate(x, px, py, phi):
     c, s = np.cos(phi), np.sin(phi)
     for i in range(px.size):
@@ -1116,7 +1141,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     return NOT_CONVERGED, max_iter, norms
 
 
-@njit(cache=True)
+@leaf
 def predicted_energy(q, a, rho_pos, frame_pos, inertia_t, modal_loads, i, omega, z, f, predicted):
     """The predictive rule's ½ max(f_k², f_k,next²)/ω_k² for every mode, f_k = φ_kᵀ f̄ (the table ``modal_loads``
     at steps i and i + 1) − ρᵀ M_γk,frame q̈_frame, in place (f: f_k at step i). ``inertia_t`` (r · frame size, m):
@@ -1207,6 +1232,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     c_work = np.empty(nc)
     g_work = np.empty(nc)
     d_work = np.empty(nq + nc)
+    pl_work = projection_level_work(nq, nc)
     refine = project and ints[0] < 0
     pconst = projection_constants(P, nq, refine)
     refine = refine and pconst[0][0] <= 0.0
@@ -1269,7 +1295,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
             for level in range(2):
                 _project_level(v if level == 0 else a, lam, level, q, v, a, F, F1_table[i], F2_table[i], P, split,
                                frame_p_arr[0], ints[0], ints[1], qpx, qpy, cpx, cpy, sweeps, with_lam, acc, c_acc,
-                               g_work, d_work)
+                               g_work, d_work, pl_work)
         rec_residual[i] = _constraint_max(q, F, P, c_work)
         if not rec_residual[i] <= selection[5]:
             norms[1] = rec_residual[i]
