@@ -581,7 +581,7 @@ class GeneralizedAlpha:
             status, iterations, norms = kernels.newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv,
                                                             problem.group, problem._px, problem._py, ints, floats,
                                                             kernels.active_functions(F),
-                                                            kernels.work_arrays(a.size, lam.size, P[25].size))
+                                                            kernels.work_arrays(a.size, lam.size, P[25].size, P[11].size))
             norms = norms.copy()
             self.stats.newton_iterations += iterations
             self.stats.factorizations += int(norms[3])

@@ -11,9 +11,13 @@ iterate); NOT_CONVERGED; NOT_FINITE; CONSTRAINTS_VIOLATED; TOO_LARGE; and from :
 """
 import numpy as np
 from numba import njit
+from numba.core import cgutils as _cgutils
+from numba.core import types as _types
+from numba.extending import intrinsic as _intrinsic
 
 CONVERGED, REFRESH, NOT_CONVERGED, NOT_FINITE, CONSTRAINTS_VIOLATED, TOO_LARGE = 0, 1, 2, 3, 4, 5
 DONE, SELECT = 10, 11
+REBUILD = 12             # internal to newton_step: rebuild the stale matrix at the iterate, then go on
 # without frame reuse a stale matrix is refreshed (Schur complement, :func:`schur_inverse`) once the iterations
 # it has cost beyond a fresh one's since its last refresh add up to a refresh's price (rent or buy: at most twice
 # the best schedule's cost), or at once when it contracts worse than this. Measured on slider-crank-flexible: a
@@ -826,11 +830,12 @@ def _active_functions(F, idx):
 
 
 @njit(cache=True)
-def work_arrays(nq, nc, n_lin):
-    """Work arrays of :func:`newton_step`; ``n_lin``: entries of the loads linear in q (P[25].size)."""
+def work_arrays(nq, nc, n_lin, n_cl):
+    """Work arrays of :func:`newton_step`; ``n_lin``: entries of the loads linear in q (P[25].size), ``n_cl``: the
+    linear constraint terms (P[11].size)."""
     n = nq + nc
     return (np.empty(n), np.empty(nq), np.empty(nq), np.empty(n), np.empty(nq), np.empty(nc), np.zeros(4),
-            np.empty((nq, nq)), np.zeros(3), np.empty(n_lin))
+            np.empty((nq, nq)), np.zeros(3), np.empty(n_lin), np.empty(n_cl))
 
 
 @njit(cache=True)
@@ -1011,26 +1016,86 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
     iterations beyond a fresh matrix's since the last refresh, the iterations of the first step after it (−1:
     not yet seen)], the linear loads' entries) of :func:`work_arrays`, reused across steps.
     """
-    rot_c, rot_s, max_iter, fresh = ints[0], ints[1], ints[2], ints[3] != 0
+    status, it = _newton_iterations(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, ints, floats,
+                                    active_fns, work, 1, ints[3] != 0)
+    while status == REBUILD:
+        _rebuild_matrix(a, lam, q_base, acc_base, F, P, Jinv, floats, active_fns, work)
+        status, it = _newton_iterations(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, ints, floats,
+                                        active_fns, work, it + 1, True)
+    return status, it, work[6]
+
+
+@_intrinsic
+def _gemv_c(typingctx, A, x, out):
+    """out = A x for a C-ordered float64 A by the BLAS call that np.dot(A, x, out) makes (numba's dgemv with A
+    read transposed), without numba's runtime: a leaf may call it, and the bits are np.dot's."""
+    from numba.np import linalg as _linalg
+    _linalg.ensure_blas()
+
+    def codegen(context, builder, sig, args):
+        a = context.make_array(sig.args[0])(context, builder, args[0])
+        v = context.make_array(sig.args[1])(context, builder, args[1])
+        o = context.make_array(sig.args[2])(context, builder, args[2])
+        shapes = _cgutils.unpack_tuple(builder, a.shape)
+        _linalg.call_xxgemv(context, builder, True, sig.args[0], shapes, a.data, v.data, o.data)
+        return context.get_dummy_value()
+    return _types.none(A, x, out), codegen
+
+
+@leaf
+def _matvec(A, x, out):
+    """out = A x, bitwise np.dot(A, x, out) (A C-ordered)."""
+    if A.shape[0] == 0 or A.shape[1] == 0:
+        out[:] = 0.0
+        return
+    _gemv_c(A, x, out)
+
+
+@njit(cache=True)
+def _rebuild_matrix(a, lam, q_base, acc_base, F, P, Jinv, floats, active_fns, work):
+    """Without frame reuse: the stale iteration matrix rebuilt in place at the iterate's q, λ (Schur complement
+    on the constant block's inverse, or a fresh inverse); counted in norms[3]."""
+    h, c_acc, bt, beta_p, gamma_p = floats[0], floats[1], floats[2], floats[3], floats[9]
+    q, norms, A0inv, a0_state = work[1], work[6], work[7], work[8]
+    nq = a.size
+    n = nq + lam.size
+    for i in range(nq):
+        q[i] = q_base[i] + h * h * bt * (acc_base[i] + c_acc * a[i])
+    if a0_state[0] == 0.0:
+        _constant_block_inverse(P, beta_p, gamma_p, A0inv, a0_state)
+    if not (a0_state[0] > 0.0 and schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv)):
+        J = np.empty((n, n))
+        iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J)
+        Jinv[:, :] = np.linalg.inv(J)
+    norms[3] += 1.0
+
+
+@leaf
+def _newton_iterations(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, ints, floats, active_fns, work,
+                       it0, fresh):
+    """The iterations of :func:`newton_step` from ``it0`` (1: a new step; more: after a rebuild, with ``fresh``).
+    Returns (status, iteration); REBUILD: the caller rebuilds the matrix (:func:`_rebuild_matrix`), then calls
+    again from the next iteration. No reference counting (:data:`leaf`): once per step, ~50 array arguments."""
+    rot_c, rot_s, max_iter = ints[0], ints[1], ints[2]
     h, c_acc, bt, beta_p, gm, frame0 = floats[0], floats[1], floats[2], floats[3], floats[4], floats[5]
     rtol, atol, contractivity, gamma_p, ctol = floats[6], floats[7], floats[8], floats[9], floats[10]
     W = floats[11] if floats.size > 11 else 0.0
     nq = a.size
     nc = lam.size
     n = nq + nc
-    rhs, q, v, dx, res, c, norms, A0inv, a0_state, lin = work
+    rhs, q, v, dx, res, c, norms, A0inv, a0_state, lin, cl_val = work
     (M, k_r, k_c, k_v, d_r, d_c, d_v, cq_row, cq_j, cq_k, cq_coef, cl_row, cl_j, cl_coef, cl_fn,
      cc_row, cc_coef, cc_fn, ql_row, ql_j, ql_coef, ql_ptr, qc_row, qc_coef, qc_ptr) = P[:25]
     lu_row, lu_j = P[25], P[26]      # the loads linear in q, per distinct entry: lin (once per step)
-    _linear_loads(F, active_fns, P, lin)
-    cl_val = np.empty(cl_row.size)   # the linear constraint terms at this step's F, once per step
-    for t in range(cl_row.size):
-        cl_val[t] = cl_coef[t] * F[cl_fn[t]]
+    if it0 == 1:
+        _linear_loads(F, active_fns, P, lin)
+        for t in range(cl_row.size):     # the linear constraint terms at this step's F, once per step
+            cl_val[t] = cl_coef[t] * F[cl_fn[t]]
+        norms[:] = 0.0
     err_prev = np.inf
     refreshed = fresh
-    norms[:] = 0.0
     a_in = dx[:nq]                 # W ≠ 0: the inertial q̈ (dx is free until the solve)
-    for it in range(1, max_iter + 1):
+    for it in range(it0, max_iter + 1):
         if W != 0.0:
             corotational_unpack(a, q_base, v_base, acc_base, px, py, W, h, bt, gm, c_acc, q, v, a_in, a_in, False)
         else:
@@ -1040,7 +1105,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
                 v[i] = v_base[i] + h * gm * acc
         # rhs = −(M a + D v + K q + C_qᵀ λ − Q) and −β' c(q): written here, not called (a call passes ~35
         # arrays, each reference-counted: 15 % of a step on a 7-mode set)
-        np.dot(M, a_in if W != 0.0 else a, res)          # into the work array: no temporary per iteration
+        _matvec(M, a_in if W != 0.0 else a, res)          # into the work array: no temporary per iteration
         for t in range(k_r.size):
             res[k_r[t]] += k_v[t] * q[k_c[t]]
         for t in range(d_r.size):
@@ -1071,7 +1136,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         rmax = 0.0
         for i in range(n):
             if not np.isfinite(rhs[i]):
-                return NOT_FINITE, it, norms
+                return NOT_FINITE, it
             if i < nq and abs(rhs[i]) > rmax:
                 rmax = abs(rhs[i])
         gmax = 0.0
@@ -1081,7 +1146,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         if rot_c >= 0:
             phi = np.arctan2(q[rot_s], q[rot_c]) - frame0
             _rotate(rhs, px, py, -phi)
-        np.dot(Jinv, rhs, dx)      # into the work array
+        _matvec(Jinv, rhs, dx)      # into the work array
         if rot_c >= 0:
             _rotate(dx, px, py, phi)
         if W != 0.0:               # ∂q/∂ÿ ≈ h²βc R(Wh): the q part back into the turning frame
@@ -1107,7 +1172,7 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
         err = max(err, dq1 / (rtol * q1 + atol))
         norms[0], norms[1], norms[2] = rmax, gmax, err
         if not np.isfinite(err):
-            return NOT_FINITE, it, norms
+            return NOT_FINITE, it
         # increments and constraints (small increments alone let c drift); a stale matrix without frame reuse
         # must show its contraction once (a second iteration) before one increment counts as convergence
         contraction = err / err_prev if err_prev > 0.0 else 0.0     # err_prev 0: nothing moved
@@ -1120,25 +1185,14 @@ def newton_step(a, lam, q_base, v_base, acc_base, F, P, Jinv, group, px, py, int
                     a0_state[2] = it
                 else:
                     a0_state[1] += max(0.0, it - a0_state[2])
-            return CONVERGED, it, norms
+            return CONVERGED, it
         err_prev = err
         if not fresh and (contraction > contractivity or (rot_c < 0 and (
                 contraction > STALE_REFRESH_CONTRACTION or a0_state[1] >= REFRESH_COST_ITERATIONS))):
             if rot_c >= 0:
-                return REFRESH, it, norms
-            for i in range(nq):        # the iterate's q, λ: rebuild the matrix there
-                q[i] = q_base[i] + h * h * bt * (acc_base[i] + c_acc * a[i])
-            if a0_state[0] == 0.0:
-                _constant_block_inverse(P, beta_p, gamma_p, A0inv, a0_state)
-            if not (a0_state[0] > 0.0 and schur_inverse(q, lam, F, active_fns, P, beta_p, A0inv, Jinv)):
-                J = np.empty((n, n))
-                iteration_matrix(q, lam, F, active_fns, P, beta_p, gamma_p, J)
-                Jinv[:, :] = np.linalg.inv(J)
-            norms[3] += 1.0
-            fresh = True
-            refreshed = True
-            err_prev = np.inf
-    return NOT_CONVERGED, max_iter, norms
+                return REFRESH, it
+            return REBUILD, it         # the iterate's q, λ: the caller rebuilds the matrix there
+    return NOT_CONVERGED, max_iter
 
 
 @leaf
@@ -1227,7 +1281,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
     iterations = 0
     refreshes = 0.0
     norms = np.zeros(4)
-    work = work_arrays(nq, nc, P[25].size)
+    work = work_arrays(nq, nc, P[25].size, P[11].size)
     fn_work = np.empty(F_table.shape[1], dtype=np.int64)
     c_work = np.empty(nc)
     g_work = np.empty(nc)
@@ -1264,8 +1318,14 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
                 a_new[k] = a[k]
         lam_new[:] = lam
         F = F_table[i]
-        status, its, norms = newton_step(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
-                                         step_ints, step_floats, _active_functions(F, fn_work), work)
+        fns = _active_functions(F, fn_work)
+        status, its = _newton_iterations(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
+                                         step_ints, step_floats, fns, work, 1, step_ints[3] != 0)
+        while status == REBUILD:       # as newton_step
+            _rebuild_matrix(a_new, lam_new, q_base, acc_base, F, P, Jinv, step_floats, fns, work)
+            status, its = _newton_iterations(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
+                                             step_ints, step_floats, fns, work, its + 1, True)
+        norms = work[6]
         iterations += its
         refreshes += norms[3]
         norms[3] = refreshes
@@ -1945,7 +2005,7 @@ def warm_up():
               basis, bound, rec, 0, 1, projection)
     newton_step(np.zeros(1), np.zeros(0), np.zeros(1), np.zeros(1), np.zeros(1), np.ones(1), P, np.eye(1),
                 np.zeros(1, dtype=np.int64), i64, i64, ints, floats[:11], active_functions(np.ones(1)),
-                work_arrays(1, 0, 0))
+                work_arrays(1, 0, 0, P[11].size))
     constraint_max(np.zeros(1), np.ones(1), P, 0)
 
 
@@ -1953,7 +2013,6 @@ def warm_up():
 # A co-simulation steps one step per call: unboxing integrate's ~80 argument arrays costs more than the step. A
 # StructRef holds them (built once per active set and iteration matrix); integrate_held unboxes one object. Here,
 # next to integrate: numba's cache of a kernel does not notice changes in another module's kernels it calls.
-from numba.core import types as _types  # noqa: E402
 from numba.core.extending import overload as _overload  # noqa: E402
 from numba.experimental import structref as _structref  # noqa: E402
 
