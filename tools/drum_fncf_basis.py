@@ -3,8 +3,11 @@
     python tools/drum_fncf_basis.py [--t-end 1.0] [--seed 0] [--threshold-rel 1e-3] [--out DIR]
 
 Chaos: the two runs' sphere paths part once a contact differs; the probe deflection is compared only over the
-window where every sphere of the two runs is still within ``--agree`` (default 0.1 mm) of its twin, as the relative
-RMS of the deflection there. Also the modes in use and the structure's wall-time ratio. Writes fncf_basis.md/json.
+window where every sphere of the two runs is still within ``--agree`` of its twin, as the relative RMS of the
+deflection there. The default, 1 µm (1e-4 of a sphere radius, 1 % of the RMS probe deflection), is the size of the
+boundary change a dropped mode makes: a larger separation means the contact sequence itself has changed, and the
+comparison then measures chaos, not the basis. The table gives the windows of 0.1 mm … 0.1 µm beside it. Also the
+modes in use and the structure's wall-time ratio. Writes fncf_basis.md/json.
 """
 import argparse
 import json
@@ -44,6 +47,18 @@ def drum_run(model, seed, t_end, basis=None, unresolved="quasi-static"):
     return out
 
 
+def window_error(fixed, var, apart, agree):
+    """(end of the window where every sphere pair is within ``agree``, the probe deflection's relative RMS over it,
+    the variable run's mean active modes there)."""
+    over = np.flatnonzero(apart > agree)
+    k = int(over[0]) if over.size else apart.size
+    if k == 0:
+        return 0.0, None, None
+    d_f, d_v = fixed["probe"][:k], var["probe"][:k]
+    err = float(np.sqrt(np.mean(np.sum((d_v - d_f) ** 2, axis=1)) / np.mean(np.sum(d_f ** 2, axis=1))))
+    return float(fixed["t"][k - 1]), err, float(np.mean(var["active"][:k]))
+
+
 def structure_modes(model, dt, unresolved):
     if unresolved == "integrated":
         return model.n_modes
@@ -57,7 +72,7 @@ def main(argv=None):
     p.add_argument("--t-end", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threshold-rel", type=float, default=1e-3)
-    p.add_argument("--agree", type=float, default=1e-4)
+    p.add_argument("--agree", type=float, default=1e-6)
     p.add_argument("--unresolved", default="quasi-static", choices=["quasi-static", "integrated"])
     add_output_options(p, "fncf_basis")
     args = p.parse_args(argv)
@@ -68,14 +83,15 @@ def main(argv=None):
                    unresolved=args.unresolved)
     n = min(fixed["t"].size, var["t"].size)
     apart = np.max(np.linalg.norm(fixed["spheres"][:n] - var["spheres"][:n], axis=2), axis=1)
-    agree = np.flatnonzero(apart > args.agree)
-    k = int(agree[0]) if agree.size else n
-    d_f, d_v = fixed["probe"][:k], var["probe"][:k]
-    err = float(np.sqrt(np.mean(np.sum((d_v - d_f) ** 2, axis=1)) / np.mean(np.sum(d_f ** 2, axis=1)))) if k else None
+    windows = {f"{a:g}": window_error(fixed, var, apart, a) for a in sorted({args.agree, 1e-4, 1e-5, 1e-6, 1e-7})}
+    until, err, active = windows[f"{args.agree:g}"]
     summary = {"seed": args.seed, "t_end_s": args.t_end, "unresolved": args.unresolved,
-               "modes_in_fncf_body": fixed["n_body"], "threshold_rel": args.threshold_rel,
-               "paths_agree_until_s": float(fixed["t"][k - 1]) if k else 0.0,
-               "probe_relative_rms_in_window": err, "mean_active_modes": float(np.mean(var["active"])),
+               "modes_in_fncf_body": fixed["n_body"], "threshold_rel": args.threshold_rel, "agree_m": args.agree,
+               "paths_agree_until_s": until, "probe_relative_rms_in_window": err,
+               "mean_active_modes_in_window": active,
+               "windows": {a: {"paths_agree_until_s": w[0], "probe_relative_rms": w[1], "mean_active_modes": w[2]}
+                           for a, w in windows.items()},
+               "mean_active_modes": float(np.mean(var["active"])),
                "min_active_modes": int(np.min(var["active"])), "structure_wall_fixed_s": fixed["structure_wall"],
                "structure_wall_variable_s": var["structure_wall"],
                "structure_speed_ratio": fixed["structure_wall"] / var["structure_wall"],
@@ -83,7 +99,10 @@ def main(argv=None):
                "residual_rel_fixed": fixed["books"].get("residual_rel"), "residual_rel_variable": var["books"].get("residual_rel"),
                "sphere_separation_end_m": float(apart[n - 1])}
     (out / "fncf_basis.json").write_text(json.dumps(summary, indent=2))
-    text = "\n".join(f"- {k}: {v}" for k, v in summary.items()) + "\n"
+    text = "\n".join(f"- {k}: {v}" for k, v in summary.items() if k != "windows") + "\n"
+    text += "\n| paths agree to [m] | until [s] | probe relative RMS | mean active modes |\n|---|---|---|---|\n"
+    text += "".join(f"| {a} | {w['paths_agree_until_s']:.4f} | {w['probe_relative_rms']:.2e} | {w['mean_active_modes']:.2f} |\n"
+                    for a, w in summary["windows"].items() if w["probe_relative_rms"] is not None)
     (out / "fncf_basis.md").write_text(text)
     print(text)
     return summary
