@@ -48,9 +48,11 @@ def test_factorisation_cache_is_bounded_and_reused(cyclic):
     _, variable = cyclic
     info = variable.info
     assert info["factorization_cache_size"] <= fs.SimulationSettings().factorizationCacheSize
-    # a set change inside the compiled loop updates the previous set's inverse (low rank) instead of a fresh one
+    # a set change inside the compiled loop updates the previous set's inverse (low rank) instead of a fresh one,
+    # or returns to a set it met before and takes that set's inverses again
     assert info["set_changes"] > 10
-    assert info["set_inverse_updates"] >= 0.9 * info["set_changes"]
+    assert info["set_returns"] > 0
+    assert info["set_inverse_updates"] + info["set_returns"] >= 0.9 * info["set_changes"]
 
 
 @pytest.mark.parametrize("form, size", [("compact", lambda m: (4 + 3 * m, 1 + 2 * m)),

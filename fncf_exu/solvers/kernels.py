@@ -11,6 +11,7 @@ iterate); NOT_CONVERGED; NOT_FINITE; CONSTRAINTS_VIOLATED; TOO_LARGE; and from :
 """
 import numpy as np
 from numba import njit
+from numba.typed import List as _List
 from numba.core import cgutils as _cgutils
 from numba.core import types as _types
 from numba.extending import intrinsic as _intrinsic
@@ -1806,6 +1807,40 @@ def _pairs(px, py, nq, q_level):
     return ox, oy
 
 
+SEEN_SETS = 32           # sets kept by integrate_variable (oldest replaced first)
+
+
+@njit(cache=True)
+def _mask_key(mask):
+    """The active set as bits (−1: more than 62 modes, not kept)."""
+    if mask.size > 62:
+        return -1
+    key = 0
+    for k in range(mask.size):
+        if mask[k]:
+            key |= 1 << k
+    return key
+
+
+@njit(cache=True)
+def _key_index(keys, key):
+    for e in range(keys.size):
+        if keys[e] == key:
+            return e
+    return -1
+
+
+@njit(cache=True)
+def _push_key(keys, n, key):
+    """Append key to the first n of keys (dropping the oldest when full, as the list does); returns the count."""
+    if n >= keys.size:
+        for e in range(keys.size - 1):
+            keys[e] = keys[e + 1]
+        n -= 1
+    keys[n] = key
+    return n + 1
+
+
 @njit(cache=True)
 def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template, Pf, F_table, t_table, ints, floats,
                        selection, rules, dwell_until, modal_loads, omega, mgf, lay_f, group_f, pxf, pyf, rotf,
@@ -1821,10 +1856,12 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
     ``rec`` of :func:`integrate` with the recorded full coordinates and rows in place of their positions;
     ``proj_f`` = (frame angle, F', F'', flags, Pc and split for no projection); ``events`` (cap, 5): (t, mode,
     modal energy, measured energy, threshold) of each drop, grown as needed; ``counters`` = [events,
-    reactivations, changes, fresh inverses, updated inverses, compiled stretches].
+    reactivations, changes, fresh inverses, updated inverses, compiled stretches, changes to a set met before (its
+    data and inverses kept from then: no update)].
     Returns (status, i, iterations, norms, q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template, events)."""
     nqf = group_f.size
     ncf = J_T.shape[0] - nqf
+    Jinv, Ainv = np.ascontiguousarray(Jinv), np.ascontiguousarray(Ainv)      # one array type for the kept sets
     frame_p_arr, F1_table, F2_table, pflags, Pc0, split0 = proj_f
     project = pflags[0] != 0
     rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, q_index, rec_q, rec_v, lam_index, rec_lam = rec_f
@@ -1851,6 +1888,11 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
     f = np.empty(m)
     predicted = np.empty(m)
     z_work = np.empty(r * lay_f[4].size)
+    # the sets met in this call, by their mask: a set the rule returns to takes its data and inverses from here
+    # (a rule that toggles one mode meets few sets: ~4/5 of the changes on rotor-cyclic are returns)
+    seen = _List()
+    seen_keys = np.empty(SEEN_SETS, dtype=np.int64)      # their masks (_mask_key), oldest first
+    n_seen = 0
     i = i0
     while i < i1:
         rec = (rec_delta, rec_delta_dot, rec_active, rec_residual, rec_energy, rq_pos, rec_q, rec_v, rl_pos, rec_lam)
@@ -1960,10 +2002,38 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
                     af[g] = 2 * (vk * rho_d) + dk * rho_dd
                     accf[g] = af[g]
         S_old = S
+        old_key = _mask_key(active_mask)
+        if jinv_template and old_key >= 0 and _key_index(seen_keys[:n_seen], old_key) < 0:       # (typed list: appended here)
+            if len(seen) >= SEEN_SETS:
+                seen.pop(0)
+            seen.append((keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos, Jinv, Ainv, Pc,
+                         split, qpx, qpy, cpx, cpy))
+            n_seen = _push_key(seen_keys, n_seen, old_key)
         active_mask = new_mask
-        keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos = _set_data(
-            active_mask, lay_f, Pf, nqf, ncf, group_f, pxf, pyf, rotf, bound_f, (q_index, lam_index), dwell_until,
-            modal_loads, omega, mgf)
+        key = _mask_key(active_mask)
+        hit = _key_index(seen_keys[:n_seen], key) if key >= 0 else -1
+        if hit >= 0:
+            (keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos, Jinv, Ainv, Pc, split,
+             qpx, qpy, cpx, cpy) = seen[hit]
+            counters[6] += 1
+        else:
+            keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos = _set_data(
+                active_mask, lay_f, Pf, nqf, ncf, group_f, pxf, pyf, rotf, bound_f, (q_index, lam_index),
+                dwell_until, modal_loads, omega, mgf)
+            Jinv, how = set_inverse(Jinv, S_old, S, J_T, G_full, jinv_template)
+            counters[3 if how == 1 else 4] += 1
+            if project:
+                Ainv = set_inverse(Ainv, S_old, S, A_T, GA_full, True)[0]
+                Pc, split = _set_projection(Ainv, A_T, S, keep_q.size, rot, n_fn)
+            qpx, qpy = _pairs(px, py, keep_q.size, True)
+            cpx, cpy = _pairs(px, py, keep_q.size, False)
+            if key >= 0:
+                if len(seen) >= SEEN_SETS:
+                    seen.pop(0)
+                seen.append((keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos, Jinv, Ainv, Pc,
+                             split, qpx, qpy, cpx, cpy))
+                n_seen = _push_key(seen_keys, n_seen, key)
+        jinv_template = True
         nq = keep_q.size
         q, v, a, acc = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
         for k in range(nq):
@@ -1971,14 +2041,6 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
         lam = np.empty(keep_c.size)
         for k in range(keep_c.size):
             lam[k] = lamf[keep_c[k]]
-        Jinv, how = set_inverse(Jinv, S_old, S, J_T, G_full, jinv_template)
-        counters[3 if how == 1 else 4] += 1
-        jinv_template = True
-        if project:
-            Ainv = set_inverse(Ainv, S_old, S, A_T, GA_full, True)[0]
-            Pc, split = _set_projection(Ainv, A_T, S, nq, rot, n_fn)
-        qpx, qpy = _pairs(px, py, nq, True)
-        cpx, cpy = _pairs(px, py, nq, False)
         step_ints[0], step_ints[1] = rot[0], rot[1]
     return DONE, i1, iterations, norms, q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template, events
 

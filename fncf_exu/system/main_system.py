@@ -1176,9 +1176,10 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     mask = np.zeros(m, dtype=bool)
     mask[problem.active_modes] = True
     events = np.empty((max(64, 4 * m), 5))
-    counters = np.zeros(6, dtype=np.int64)
+    counters = np.zeros(7, dtype=np.int64)
     vstats = solver.__dict__.setdefault("variable_stats", {"set_changes": 0, "set_inverse_fresh": 0,
-                                                           "set_inverse_updates": 0, "compiled_stretches": 0})
+                                                           "set_inverse_updates": 0, "compiled_stretches": 0,
+                                                           "set_returns": 0})
     lay_f = _variable_layout(mbs)
     bound_f = full_problem.bound_data(solver.deflection_limits)
     ga = solver.alpha_settings
@@ -1229,6 +1230,7 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         vstats["set_inverse_fresh"] += int(counters[3])
         vstats["set_inverse_updates"] += int(counters[4])
         vstats["compiled_stretches"] += int(counters[5])
+        vstats["set_returns"] += int(counters[6])
         solver.stats.factorizations += int(counters[3])
         counters[:] = 0
         solver.stats.newton_iterations += iterations
