@@ -2002,8 +2002,8 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
                     af[g] = 2 * (vk * rho_d) + dk * rho_dd
                     accf[g] = af[g]
         S_old = S
-        old_key = _mask_key(active_mask)
-        if jinv_template and old_key >= 0 and _key_index(seen_keys[:n_seen], old_key) < 0:       # (typed list: appended here)
+        old_key = _mask_key(active_mask)        # a set is kept when it is left (its inverses are template ones)
+        if jinv_template and old_key >= 0 and _key_index(seen_keys[:n_seen], old_key) < 0:
             if len(seen) >= SEEN_SETS:
                 seen.pop(0)
             seen.append((keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos, Jinv, Ainv, Pc,
@@ -2027,12 +2027,6 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
                 Pc, split = _set_projection(Ainv, A_T, S, keep_q.size, rot, n_fn)
             qpx, qpy = _pairs(px, py, keep_q.size, True)
             cpx, cpy = _pairs(px, py, keep_q.size, False)
-            if key >= 0:
-                if len(seen) >= SEEN_SETS:
-                    seen.pop(0)
-                seen.append((keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos, Jinv, Ainv, Pc,
-                             split, qpx, qpy, cpx, cpy))
-                n_seen = _push_key(seen_keys, n_seen, key)
         jinv_template = True
         nq = keep_q.size
         q, v, a, acc = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
