@@ -367,7 +367,7 @@ def _invert_small(K, W):
 
 
 @leaf
-def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd, wk):
+def _woodbury_weights(q, F, P, split, phi, c, s, rot_c, rot_s, cpx, cpy, g, gd, wk):
     """The rank-4 correction of the template's inverse, in the template's frame: with ΔA = U Vᵀ,
     U = [e_ρ, w], V = [w, e_ρ], w = [0; ΔC_ρ] (ΔC_ρ: the ρ columns of R_cᵀ C_q(q) R_q − C_q(template)),
     A⁻¹ b = A_t⁻¹ b − A_t⁻¹ U y, y = (I + Vᵀ A_t⁻¹ U)⁻¹ Vᵀ A_t⁻¹ b, b = [0; −g]: g becomes g + ΔC_ρ y_w
@@ -417,13 +417,12 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd, wk):
                 C[0, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
             elif cl_j[t] == rot_s:
                 C[1, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
-        c, s = np.cos(phi), np.sin(phi)
         for i in range(nc):
             dC[0, i] = c * C[0, i] + s * C[1, i]
             dC[1, i] = c * C[1, i] - s * C[0, i]
         if phi != 0.0:
-            _rotate(dC[0], cpx, cpy, -phi)
-            _rotate(dC[1], cpx, cpy, -phi)
+            _rotate_cs(dC[0], cpx, cpy, c, -s)
+            _rotate_cs(dC[1], cpx, cpy, c, -s)
         for i in range(nc):
             dC[0, i] -= ct[0, i]
             dC[1, i] -= ct[1, i]
@@ -459,13 +458,13 @@ def _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd, wk):
 
 
 @leaf
-def _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, qpx, qpy, cpx, cpy):
-    """Rotate the solve d back into the current frame and subtract it: x, and at the acceleration level acc
-    (acc follows q̈) and λ."""
+def _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, c, s, qpx, qpy, cpx, cpy):
+    """Rotate the solve d back into the current frame (φ; c, s its cosine and sine) and subtract it: x, and at the
+    acceleration level acc (acc follows q̈) and λ."""
     if phi != 0.0:
-        _rotate(d[:nq], qpx, qpy, phi)
+        _rotate_cs(d[:nq], qpx, qpy, c, s)
         if g_of == 1:
-            _rotate(d[nq:], cpx, cpy, phi)
+            _rotate_cs(d[nq:], cpx, cpy, c, s)
     for i in range(nq):
         x[i] -= d[i]
     if g_of == 1:
@@ -493,6 +492,7 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
     ``wk``: work (:func:`projection_level_work`)."""
     nq, nc = x.size, g.size
     phi = np.arctan2(q[rot_s], q[rot_c]) - frame_p if rot_c >= 0 else 0.0
+    cph, sph = np.cos(phi), np.sin(phi)
     rows = nq + nc if g_of == 1 else nq
     gd = wk[:nq + nc]
     wy = wk[nq + nc:]
@@ -503,13 +503,13 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
         if gmax <= 1e-15 * xmax:
             return gmax, False
         if phi != 0.0:
-            _rotate(g, cpx, cpy, -phi)
-        _woodbury_weights(q, F, P, split, phi, rot_c, rot_s, cpx, cpy, g, gd, wy)
+            _rotate_cs(g, cpx, cpy, cph, -sph)
+        _woodbury_weights(q, F, P, split, phi, cph, sph, rot_c, rot_s, cpx, cpy, g, gd, wy)
         y = wy[:4]
         _apply_columns(split, g, d[:rows], gd, g_of == 0)
         for i in range(rows):
             d[i] += y[0] * col[0, i] + y[1] * col[1, i]
-        _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, qpx, qpy, cpx, cpy)
+        _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, cph, sph, qpx, qpy, cpx, cpy)
         return gmax, False
     for sweep in range(1 + sweeps):
         if sweep > 0:                       # |x|∞ moves by the (tiny) corrections only: keep the first
@@ -522,9 +522,9 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
             sweeps = sweep                  # the measured contraction puts the next g far below round-off
         prev = gmax
         if phi != 0.0:
-            _rotate(g, cpx, cpy, -phi)
+            _rotate_cs(g, cpx, cpy, cph, -sph)
         _apply_columns(split, g, d[:rows], gd, g_of == 0)
-        _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, qpx, qpy, cpx, cpy)
+        _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, cph, sph, qpx, qpy, cpx, cpy)
         if sweep == sweeps:
             break
     return gmax, False
@@ -806,7 +806,13 @@ def _project_level_direct(x, lam, g_of, q, v, F, F1, F2, P, pconst, pw, with_lam
 
 @leaf
 def _rotate(x, px, py, phi):
-    c, s = np.cos(phi), np.sin(phi)
+    _rotate_cs(x, px, py, np.cos(phi), np.sin(phi))
+
+
+@leaf
+def _rotate_cs(x, px, py, c, s):
+    """The pairs (px, py) of x turned by the angle whose cosine and sine are c, s (one cos/sin per step for all
+    of a projection's turns: cos and sin of −φ are cos φ and −sin φ to the bit)."""
     for i in range(px.size):
         xa, ya = x[px[i]], x[py[i]]
         x[px[i]] = c * xa - s * ya
