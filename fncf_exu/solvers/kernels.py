@@ -300,12 +300,20 @@ def _apply_columns(split, g, d, gd, q_only):
     d[:] = 0.0
     y = gd[:nd]
     y[:] = 0.0
-    for j in range(d_cols.size):           # axpy on contiguous rows of Dᵀ: vectorised, no BLAS call overhead
+    ncd = d_cols.size
+    j = 0
+    while j + 4 <= ncd:                    # four contiguous rows of Dᵀ per pass over y: vectorised, y loaded once
+        g0, g1, g2, g3 = g[d_cols[j]], g[d_cols[j + 1]], g[d_cols[j + 2]], g[d_cols[j + 3]]
+        r0, r1, r2, r3 = Dt[j], Dt[j + 1], Dt[j + 2], Dt[j + 3]
+        for i in range(nd):
+            y[i] += (r0[i] * g0 + r1[i] * g1) + (r2[i] * g2 + r3[i] * g3)
+        j += 4
+    while j < ncd:
         gj = g[d_cols[j]]
-        if gj != 0.0:
-            row = Dt[j]
-            for i in range(nd):
-                y[i] += row[i] * gj
+        row = Dt[j]
+        for i in range(nd):
+            y[i] += row[i] * gj
+        j += 1
     for i in range(nd):
         d[d_rows[i]] = y[i]
     for t in range(ns):
@@ -322,12 +330,22 @@ def _lam_block(split, g, out, gd, nq):
     y1 = gd[nd:2 * nd]
     y0[:] = 0.0
     y1[:] = 0.0
-    for j in range(d_cols.size):
+    ncd = d_cols.size
+    j = 0
+    while j + 2 <= ncd:                    # two rows of Dᵀ per pass, as in _apply_columns
+        a0, a1, b0, b1 = g[0, d_cols[j]], g[1, d_cols[j]], g[0, d_cols[j + 1]], g[1, d_cols[j + 1]]
+        r0, r1 = Dt[j, n_dq:], Dt[j + 1, n_dq:]
+        for i in range(nd):
+            y0[i] += r0[i] * a0 + r1[i] * b0
+            y1[i] += r0[i] * a1 + r1[i] * b1
+        j += 2
+    while j < ncd:
         g0, g1 = g[0, d_cols[j]], g[1, d_cols[j]]
         row = Dt[j, n_dq:]
         for i in range(nd):
             y0[i] += row[i] * g0
             y1[i] += row[i] * g1
+        j += 1
     out[:, :] = 0.0
     for i in range(nd):
         out[0, d_rows[n_dq + i] - nq] = y0[i]
