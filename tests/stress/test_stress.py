@@ -339,23 +339,34 @@ def test_1000rpm_matches_exudyn_ffrf(model50, exudyn):
 
 @pytest.mark.slow
 def test_1000rpm_vs_exudyn_ffrf_converges_in_dt_over_1s(model50, exudyn):
-    """Over 1 s the two discretisations drift apart in phase: measured 2.9 % relative RMS at dt = 1e-4
-    (10 and 50 modes alike) — not a model difference, because it shrinks at second order (≈ 3.9× per
-    halving of dt, 0.75 % at 5e-5)."""
+    """Undamped, 1 s at 1000 rpm. The landed driven step (``corotationalDrive`` off) drifts apart from Exudyn's
+    FFRF in phase: 2.84 % relative RMS at dt = 1e-4, 0.74 % at 5e-5, 0.19 % at 2.5e-5 (10 modes), shrinking at
+    second order, so not a model difference. The default co-rotational driven step (|θ̇|h ≥ 1.5e-3 here) turns
+    with the drive as FFRF's frame does: the two agree to 7.6e-5 at 1e-4 and 6.9e-5 at 5e-5 and 2.5e-5, the same
+    at every dt (measured at the end of issue 10's corotational default; the landed figures are those of the
+    test's first version)."""
     from fncf_exu.bridges.exudyn import run_exudyn_ffrf
     model = model50.truncated(10)
     drive = RotorDrive(omega_max=1000 * RPM)
-    diffs = []
+    diffs = {True: [], False: []}
     for dt in (1e-4, 5e-5):
-        mbs = rotor_cyclic_system(model, drive=drive)
-        result, err = solve(mbs, settings_for(dt, 1.0))
-        assert err is None, err
-        ref = run_exudyn_ffrf(model, drive, mbs.load_list, PROBE_NODE, dt, 1.0)["probe_deflection"]
-        diffs.append(relative_rms(probe(result.arrays()), ref))
-    print(f"\n1000 rpm vs Exudyn FFRF (10 modes, 1 s): rel. RMS {diffs[0]:.3e} (dt 1e-4), {diffs[1]:.3e} (dt 5e-5), "
-          f"ratio {diffs[0] / diffs[1]:.2f}")
-    assert diffs[0] / diffs[1] >= 3.0
-    assert diffs[1] <= 1e-2
+        ref = None
+        for corotational in (False, True):
+            mbs = rotor_cyclic_system(model, drive=drive)
+            s = settings_for(dt, 1.0)
+            s.timeIntegration.generalizedAlpha.corotationalDrive = corotational
+            result, err = solve(mbs, s)
+            assert err is None, err
+            if ref is None:
+                ref = run_exudyn_ffrf(model, drive, mbs.load_list, PROBE_NODE, dt, 1.0)["probe_deflection"]
+            diffs[corotational].append(relative_rms(probe(result.arrays()), ref))
+    landed, default = diffs[False], diffs[True]
+    print(f"\n1000 rpm vs Exudyn FFRF (10 modes, 1 s): landed driven step {landed[0]:.3e} (dt 1e-4), {landed[1]:.3e} "
+          f"(5e-5), ratio {landed[0] / landed[1]:.2f}; co-rotational {default[0]:.3e}, {default[1]:.3e}")
+    assert landed[0] / landed[1] >= 3.0
+    assert landed[1] <= 1e-2
+    assert max(default) <= 2e-4
+    assert default[1] <= 1.2 * default[0]          # it does not grow with the finer step
 
 
 def _spin_settings(dt, t_end, rho, project=True):
