@@ -1346,7 +1346,7 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
         fns = _active_functions(F, fn_work)
         status, its = _newton_iterations(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
                                          step_ints, step_floats, fns, work, 1, step_ints[3] != 0)
-        while status == REBUILD:       # as newton_step
+        while status == REBUILD:       # newton_step's loop, here: calling it would refcount ~50 arrays a step
             _rebuild_matrix(a_new, lam_new, q_base, acc_base, F, P, Jinv, step_floats, fns, work)
             status, its = _newton_iterations(a_new, lam_new, q_base, v_base, acc_base, F, P, Jinv, group, px, py,
                                              step_ints, step_floats, fns, work, its + 1, True)
