@@ -1,10 +1,11 @@
 """Cost and effect of the velocity/acceleration projection (SPEC §10) on rotor-cyclic.
 
-rotor-cyclic, 50 modes, compact form, dt 1e-4, 1 s, fixed basis: stepping wall time with
-``generalizedAlpha.projectVelocityAcceleration`` on and off, alternating, median of the per-pair
-ratios; the probe deflection's relative RMS change; inverse applications per step; and the
-compiled projection (constraint-row sweeps with the cached, rotated inverse) against the exact
-mass-orthogonal projection of the numpy reference at the same states.
+rotor-cyclic, 50 modes, compact form, dt 1e-4, 1 s, fixed basis, in two setups: the landed one (undamped,
+from rest) and the command line's default (``fncf-exu run rotor-cyclic``: modal damping ζ 0.02, static
+start). For each: stepping wall time with ``generalizedAlpha.projectVelocityAcceleration`` on and off,
+alternating, median of the per-pair ratios and the ratio of the fastest runs; the probe deflection's
+relative RMS change. Then the compiled projection (constraint-row sweeps with the cached, rotated inverse)
+against the exact mass-orthogonal projection of the numpy reference at the same states.
 
     python tools/bench_projection.py [--repeats 7] [--sweeps 2] [--out out]
 """
@@ -19,14 +20,20 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
-def run(model, project, sweeps, basis=None, multipliers=True):
+SETUPS = {"landed (undamped, from rest)": (0.0, False), "default (zeta 0.02, static start)": (None, True)}
+
+
+def run(model, project, sweeps, basis=None, multipliers=True, damping_ratio=0.0, static=False):
     import fncf_exu.system as fs
-    from fncf_exu.rotor.cases import rotor_cyclic_system
+    from fncf_exu.rotor.cases import DEFAULT_DAMPING_RATIO, rotor_cyclic_system
     s = fs.time_step_settings(1e-4, 1.0)
     s.timeIntegration.generalizedAlpha.projectVelocityAcceleration = project
     s.timeIntegration.generalizedAlpha.projectionRefinementSweeps = sweeps
     s.timeIntegration.generalizedAlpha.projectMultipliers = multipliers
-    return fs.SolveDynamic(rotor_cyclic_system(model), s, basis=basis)
+    mbs = rotor_cyclic_system(model, damping_ratio=DEFAULT_DAMPING_RATIO if damping_ratio is None else damping_ratio)
+    if static:
+        fs.SolveStatic(mbs, s)
+    return fs.SolveDynamic(mbs, s, basis=basis)
 
 
 def projection_accuracy(model, sweeps, n_states=20):
@@ -106,27 +113,30 @@ def main(argv=None):
     warm_up()
     model = fx.rotor_modal_model(50)
     run(model, True, args.sweeps)                         # compile/load, not timed
-    walls = {True: [], False: []}
-    results = {}
-    for rep in range(args.repeats):
-        for project in ((True, False) if rep % 2 else (False, True)):
-            r = run(model, project, args.sweeps, multipliers=not args.no_multipliers)
-            walls[project].append(r.info["wall_time_s"])
-            results[project] = r
-    ratios = [a / b for a, b in zip(walls[True], walls[False])]
-    change = relative_rms(results[True].arrays()["sensor_values"][:, 0], results[False].arrays()["sensor_values"][:, 0])
-    accuracy = projection_accuracy(model, args.sweeps)
-    summary = {
-        "case": "rotor-cyclic, 50 modes, compact, dt 1e-4, 1 s, fixed basis",
-        "wall_on_s": float(np.median(walls[True])), "wall_off_s": float(np.median(walls[False])),
-        "median_ratio": float(np.median(ratios)), "ratios": [round(x, 4) for x in ratios],
-        "extra_cost_percent": 100 * (float(np.median(ratios)) - 1),
-        "probe_relative_rms_change": change,
-        "newton_iterations_on": results[True].info["newton_iterations"],
-        "newton_iterations_off": results[False].info["newton_iterations"],
-        "projection_factorizations": results[True].info.get("projection_factorizations"),
-        "compiled_vs_exact_projection": accuracy, "sweeps": args.sweeps, "multipliers": not args.no_multipliers,
-    }
+    summary = {"case": "rotor-cyclic, 50 modes, compact, dt 1e-4, 1 s, fixed basis", "setups": {}}
+    for name, (zeta, static) in SETUPS.items():
+        walls = {True: [], False: []}
+        results = {}
+        for rep in range(args.repeats):
+            for project in ((True, False) if rep % 2 else (False, True)):
+                r = run(model, project, args.sweeps, multipliers=not args.no_multipliers, damping_ratio=zeta,
+                        static=static)
+                walls[project].append(r.info["wall_time_s"])
+                results[project] = r
+        ratios = [a / b for a, b in zip(walls[True], walls[False])]
+        summary["setups"][name] = {
+            "wall_on_s": float(np.median(walls[True])), "wall_off_s": float(np.median(walls[False])),
+            "median_ratio": float(np.median(ratios)), "ratios": [round(x, 4) for x in ratios],
+            "extra_cost_percent": 100 * (float(np.median(ratios)) - 1),
+            "extra_cost_percent_fastest_runs": 100 * (min(walls[True]) / min(walls[False]) - 1),
+            "probe_relative_rms_change": relative_rms(results[True].arrays()["sensor_values"][:, 0],
+                                                      results[False].arrays()["sensor_values"][:, 0]),
+            "newton_iterations_on": results[True].info["newton_iterations"],
+            "newton_iterations_off": results[False].info["newton_iterations"],
+        }
+        print(name, {k: v for k, v in summary["setups"][name].items() if k != "ratios"}, file=sys.stderr)
+    summary.update({"compiled_vs_exact_projection": projection_accuracy(model, args.sweeps), "sweeps": args.sweeps,
+                    "multipliers": not args.no_multipliers})
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_projection.json").write_text(json.dumps(summary, indent=2))

@@ -37,6 +37,9 @@ PROJECTION_REBUILD_CONTRACTION = 0.5
 # increfs and decrefs every array argument of a callee that branches (P alone holds 28): ~0.4 µs a call, most of the
 # projection's cost on a small active set
 leaf = njit(cache=True, _nrt=False)
+# numba fixes up a negative value of every signed index; the projection's per-step helpers cast their gathered
+# indices to unsigned (the same bits, measured: the acceleration rows 0.60 → 0.30 µs on rotor-cyclic)
+_u = np.uint64
 
 
 @leaf
@@ -115,13 +118,13 @@ def _velocity_rows(q, v, F, F1, P, out):
     cc_row, cc_coef, cc_fn = P[15], P[16], P[17]
     out[:] = 0.0
     for t in range(cq_row.size):
-        j, k = cq_j[t], cq_k[t]
-        out[cq_row[t]] += cq_coef[t] * (q[j] * v[k] + q[k] * v[j])
+        j, k = _u(cq_j[t]), _u(cq_k[t])
+        out[_u(cq_row[t])] += cq_coef[t] * (q[j] * v[k] + q[k] * v[j])
     for t in range(cl_row.size):
-        j, f = cl_j[t], cl_fn[t]
-        out[cl_row[t]] += cl_coef[t] * (F[f] * v[j] + F1[f] * q[j])
+        j, f = _u(cl_j[t]), _u(cl_fn[t])
+        out[_u(cl_row[t])] += cl_coef[t] * (F[f] * v[j] + F1[f] * q[j])
     for t in range(cc_row.size):
-        out[cc_row[t]] += cc_coef[t] * F1[cc_fn[t]]
+        out[_u(cc_row[t])] += cc_coef[t] * F1[_u(cc_fn[t])]
 
 
 @leaf
@@ -132,13 +135,13 @@ def _acceleration_rows(q, v, a, F, F1, F2, P, out):
     cc_row, cc_coef, cc_fn = P[15], P[16], P[17]
     out[:] = 0.0
     for t in range(cq_row.size):
-        j, k = cq_j[t], cq_k[t]
-        out[cq_row[t]] += cq_coef[t] * (q[j] * a[k] + q[k] * a[j] + 2.0 * v[j] * v[k])
+        j, k = _u(cq_j[t]), _u(cq_k[t])
+        out[_u(cq_row[t])] += cq_coef[t] * (q[j] * a[k] + q[k] * a[j] + 2.0 * v[j] * v[k])
     for t in range(cl_row.size):
-        j, f = cl_j[t], cl_fn[t]
-        out[cl_row[t]] += cl_coef[t] * (F[f] * a[j] + 2.0 * F1[f] * v[j] + F2[f] * q[j])
+        j, f = _u(cl_j[t]), _u(cl_fn[t])
+        out[_u(cl_row[t])] += cl_coef[t] * (F[f] * a[j] + 2.0 * F1[f] * v[j] + F2[f] * q[j])
     for t in range(cc_row.size):
-        out[cc_row[t]] += cc_coef[t] * F2[cc_fn[t]]
+        out[_u(cc_row[t])] += cc_coef[t] * F2[_u(cc_fn[t])]
 
 
 @leaf
@@ -303,21 +306,21 @@ def _apply_columns(split, g, d, gd, q_only):
     ncd = d_cols.size
     j = 0
     while j + 4 <= ncd:                    # four contiguous rows of Dᵀ per pass over y: vectorised, y loaded once
-        g0, g1, g2, g3 = g[d_cols[j]], g[d_cols[j + 1]], g[d_cols[j + 2]], g[d_cols[j + 3]]
+        g0, g1, g2, g3 = g[_u(d_cols[j])], g[_u(d_cols[j + 1])], g[_u(d_cols[j + 2])], g[_u(d_cols[j + 3])]
         r0, r1, r2, r3 = Dt[j], Dt[j + 1], Dt[j + 2], Dt[j + 3]
         for i in range(nd):
             y[i] += (r0[i] * g0 + r1[i] * g1) + (r2[i] * g2 + r3[i] * g3)
         j += 4
     while j < ncd:
-        gj = g[d_cols[j]]
+        gj = g[_u(d_cols[j])]
         row = Dt[j]
         for i in range(nd):
             y[i] += row[i] * gj
         j += 1
     for i in range(nd):
-        d[d_rows[i]] = y[i]
+        d[_u(d_rows[i])] = y[i]
     for t in range(ns):
-        d[s_row[t]] += s_val[t] * g[s_col[t]]
+        d[_u(s_row[t])] += s_val[t] * g[_u(s_col[t])]
 
 
 @leaf
@@ -333,14 +336,15 @@ def _lam_block(split, g, out, gd, nq):
     ncd = d_cols.size
     j = 0
     while j + 2 <= ncd:                    # two rows of Dᵀ per pass, as in _apply_columns
-        a0, a1, b0, b1 = g[0, d_cols[j]], g[1, d_cols[j]], g[0, d_cols[j + 1]], g[1, d_cols[j + 1]]
+        ca, cb = _u(d_cols[j]), _u(d_cols[j + 1])
+        a0, a1, b0, b1 = g[0, ca], g[1, ca], g[0, cb], g[1, cb]
         r0, r1 = Dt[j, n_dq:], Dt[j + 1, n_dq:]
         for i in range(nd):
             y0[i] += r0[i] * a0 + r1[i] * b0
             y1[i] += r0[i] * a1 + r1[i] * b1
         j += 2
     while j < ncd:
-        g0, g1 = g[0, d_cols[j]], g[1, d_cols[j]]
+        g0, g1 = g[0, _u(d_cols[j])], g[1, _u(d_cols[j])]
         row = Dt[j, n_dq:]
         for i in range(nd):
             y0[i] += row[i] * g0
@@ -348,11 +352,13 @@ def _lam_block(split, g, out, gd, nq):
         j += 1
     out[:, :] = 0.0
     for i in range(nd):
-        out[0, d_rows[n_dq + i] - nq] = y0[i]
-        out[1, d_rows[n_dq + i] - nq] = y1[i]
+        r = _u(d_rows[n_dq + i] - nq)
+        out[0, r] = y0[i]
+        out[1, r] = y1[i]
     for t in range(n_sq, s_row.size):
-        out[0, s_row[t] - nq] += s_val[t] * g[0, s_col[t]]
-        out[1, s_row[t] - nq] += s_val[t] * g[1, s_col[t]]
+        r, k = _u(s_row[t] - nq), _u(s_col[t])
+        out[0, r] += s_val[t] * g[0, k]
+        out[1, r] += s_val[t] * g[1, k]
 
 
 @leaf
@@ -421,20 +427,20 @@ def _woodbury_weights(q, F, P, split, phi, c, s, rot_c, rot_s, cpx, cpy, g, gd, 
         C = wk[4:4 + 2 * nc].reshape((2, nc))   # C_q(q)[:, ρ]ᵀ, then in the template's frame: R_cᵀ C_q R_q
         C[:, :] = 0.0
         for t in range(cq_row.size):
-            r, j, k, cf = cq_row[t], cq_j[t], cq_k[t], cq_coef[t]
+            r, j, k, cf = _u(cq_row[t]), cq_j[t], cq_k[t], cq_coef[t]
             if j == rot_c:
-                C[0, r] += cf * q[k]
+                C[0, r] += cf * q[_u(k)]
             elif j == rot_s:
-                C[1, r] += cf * q[k]
+                C[1, r] += cf * q[_u(k)]
             if k == rot_c:
-                C[0, r] += cf * q[j]
+                C[0, r] += cf * q[_u(j)]
             elif k == rot_s:
-                C[1, r] += cf * q[j]
+                C[1, r] += cf * q[_u(j)]
         for t in range(cl_row.size):
             if cl_j[t] == rot_c:
-                C[0, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
+                C[0, _u(cl_row[t])] += cl_coef[t] * F[_u(cl_fn[t])]
             elif cl_j[t] == rot_s:
-                C[1, cl_row[t]] += cl_coef[t] * F[cl_fn[t]]
+                C[1, _u(cl_row[t])] += cl_coef[t] * F[_u(cl_fn[t])]
         for i in range(nc):
             dC[0, i] = c * C[0, i] + s * C[1, i]
             dC[1, i] = c * C[1, i] - s * C[0, i]
@@ -832,9 +838,10 @@ def _rotate_cs(x, px, py, c, s):
     """The pairs (px, py) of x turned by the angle whose cosine and sine are c, s (one cos/sin per step for all
     of a projection's turns: cos and sin of −φ are cos φ and −sin φ to the bit)."""
     for i in range(px.size):
-        xa, ya = x[px[i]], x[py[i]]
-        x[px[i]] = c * xa - s * ya
-        x[py[i]] = s * xa + c * ya
+        a, b = _u(px[i]), _u(py[i])
+        xa, ya = x[a], x[b]
+        x[a] = c * xa - s * ya
+        x[b] = s * xa + c * ya
 
 
 @njit(cache=True)
