@@ -110,6 +110,31 @@ def test_rigid_limit_two_way_reproduces_rigid(stiff, impacts):
     assert abs(drum.books.summary(_impact_energy(drum))["residual_rel"]) < 1e-3
 
 
+def test_rigid_limit_drum_settles_as_one_way_within_pymunks_own_error(stiff):
+    """The settling drum (0.1 s, the rotor at rest) in the rigid limit, two-way against one-way on the same FNCF
+    body: every step the same number of rotor contacts, and sphere positions closer than pymunk's own iteration
+    error (one-way at 50 against 200 iterations). A proxy whose velocity was set g·dt low, for pymunk to add g·dt,
+    gave every resting contact a bounce of e·g·dt: the contacts chattered (3 to 9 of 9 a step) and the positions
+    differed by 0.114 mm against a floor of 0.072 mm."""
+    from fncf_exu.coupling.fncf_structure import FNCFStructure
+    from fncf_exu.rotor.drum import DrumSettings, initial_sphere_positions
+    from fncf_exu.rotor.two_way import CoupledDrum
+    settings, geometry = DrumSettings(), RotorGeometry()
+    start = initial_sphere_positions(settings, geometry)
+    runs = {}
+    for coupling, iterations in (("one-way", 50), ("one-way", 200), ("two-way", 50)):
+        structure = FNCFStructure(stiff, RotorDrive(), settings.dem_dt, 0.02, t_end=0.1)
+        d = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry, start, coupling, iterations=iterations)
+        counts = []
+        d.run(0.1, callback=lambda dd: counts.append(len(dd.last["impulses"])))
+        runs[coupling, iterations] = (np.array(counts), d.sphere_states()[0])
+    (n1, x1), (_, x200), (n2, x2) = runs["one-way", 50], runs["one-way", 200], runs["two-way", 50]
+    assert n1[300:].min() > 0 and np.array_equal(n2[300:], n1[300:])
+    floor = np.sqrt(np.mean(np.sum((x200 - x1) ** 2, axis=1)))
+    assert floor > 1e-5
+    assert np.sqrt(np.mean(np.sum((x2 - x1) ** 2, axis=1))) < 0.5 * floor
+
+
 def test_cli_sphere_impact_writes_the_audit(tmp_path):
     out = tmp_path / "imp"
     assert main(["run", "sphere-impact", "--modes", "10", "--t-end", "0.12", "--no-rerun", "--out", str(out),

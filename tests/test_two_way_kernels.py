@@ -137,17 +137,19 @@ def test_arbiter_order_is_numpys_lexsort_ties_included():
 
 
 def test_proxy_batch_setter_is_the_single_setters_in_their_order():
-    """A proxy's angle, position, velocity and ω through pymunk's batch setter (one C call) leave the body as the
-    single setters do (after mass, moment and cog; position depends on the angle and cog set before it)."""
+    """A proxy's angle, position, velocity, ω and force through pymunk's batch setter (one C call, the records of
+    batch_records) leave the body as the single setters do (after mass, moment and cog; position depends on the
+    angle and cog set before it)."""
     from types import SimpleNamespace
 
     import pymunk
     from pymunk._chipmunk import lib
 
     from fncf_exu.rotor.two_way import CoupledDrum
+    from fncf_exu.rotor.two_way_kernels import batch_records
     rng = np.random.default_rng(0)
     holder = SimpleNamespace(_set_data=None)
-    out = rng.standard_normal((5, 10))
+    out = rng.standard_normal((5, 17))
     out[:, :2] = np.abs(out[:, :2]) + 0.1
     bodies = []
     for batch in (False, True):
@@ -156,7 +158,7 @@ def test_proxy_batch_setter_is_the_single_setters_in_their_order():
         space.add(*bs)
         if batch:
             data, floats = CoupledDrum._setter(holder, 5)
-            floats[:30] = out[:, 4:10].ravel()
+            batch_records(out, floats)
             data.floatArray.num = 0
         for b, o in zip(bs, out.tolist()):
             cp = b._body
@@ -170,10 +172,12 @@ def test_proxy_batch_setter_is_the_single_setters_in_their_order():
                 lib.cpBodySetPosition(cp, (o[5], o[6]))
                 lib.cpBodySetVelocity(cp, (o[7], o[8]))
                 lib.cpBodySetAngularVelocity(cp, o[9])
-        bodies.append([(b.angle, *b.position, *b.velocity, b.angular_velocity, *b.local_to_world((0.3, -0.7)),
-                        *b.velocity_at_local_point((0.2, 0.5))) for b in bs])
+                lib.cpBodySetForce(cp, (o[15], o[16]))
+        bodies.append([(b.angle, *b.position, *b.velocity, b.angular_velocity, *b.force,
+                        *b.local_to_world((0.3, -0.7)), *b.velocity_at_local_point((0.2, 0.5))) for b in bs])
     assert bodies[0] == bodies[1]
     assert bodies[0][0][0] == out[0, 4] and np.allclose(bodies[0][0][1:3], out[0, 5:7], rtol=1e-12, atol=1e-15)
+    assert bodies[0][0][6:8] == tuple(out[0, 15:17])
 
 
 # ---- pymunk's C functions called by address from the compiled step (two_way._COMPILED_READ, _C_SETTERS) --------
@@ -217,7 +221,7 @@ def test_compiled_proxy_setters_are_pymunks_body_properties():
     if not T._C_SETTERS.size:
         pytest.skip("no compiled setters on this platform: the Python loop sets the proxies")
     rng = np.random.default_rng(5)
-    out = rng.uniform(0.1, 2.0, (3, 15))
+    out = rng.uniform(0.1, 2.0, (3, 17))
     spaces = []
     for compiled in (True, False):
         space = pymunk.Space()
@@ -235,6 +239,7 @@ def test_compiled_proxy_setters_are_pymunks_body_properties():
             for b, o in zip(bodies, out):
                 b.mass, b.moment, b.center_of_gravity = o[0], o[1], (o[2], o[3])
                 b.angle, b.position, b.velocity, b.angular_velocity = o[4], (o[5], o[6]), (o[7], o[8]), o[9]
+                b.force = (o[15], o[16])
         space.step(1e-3)                    # (the same step after the same state)
         spaces.append([(b.mass, b.moment, tuple(b.center_of_gravity), b.angle, tuple(b.position), tuple(b.velocity),
                         b.angular_velocity) for b in bodies])

@@ -56,7 +56,7 @@ MIN_MOBILITY = 1e-12        # 1/kg: a proxy of at most 1e12 kg stands in for an 
 _BODY_FIELDS = (batch.BodyFields.BODY_ID | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
                 | batch.BodyFields.ANGULAR_VELOCITY)
 _SET_FIELDS = (batch.BodyFields.ANGLE | batch.BodyFields.POSITION | batch.BodyFields.VELOCITY
-               | batch.BodyFields.ANGULAR_VELOCITY)     # batch packing order: angle, position, velocity, ω
+               | batch.BodyFields.ANGULAR_VELOCITY | batch.BodyFields.FORCE)   # packing order: angle, position, velocity, ω, force
 _ARB_FIELDS = (batch.ArbiterFields.BODY_A_ID | batch.ArbiterFields.BODY_B_ID | batch.ArbiterFields.TOTAL_IMPULSE
                | batch.ArbiterFields.CONTACT_COUNT | batch.ArbiterFields.POINT_A_1 | batch.ArbiterFields.POINT_B_1
                | batch.ArbiterFields.POINT_A_2 | batch.ArbiterFields.POINT_B_2)
@@ -218,7 +218,7 @@ class CoupledDrum:
         self._near_new = np.zeros((self.n, self.pieces.n), dtype=np.bool_)
         self._plan = None
         self._colour_new = np.full(self.n, -1)
-        self._place_out = np.empty((self.n, 15))
+        self._place_out = np.empty((self.n, 17))
         self._no_rows, self._no_placed = np.zeros(0, dtype=np.int64), np.zeros((0, 5))
         self._no_contacts = np.zeros((0, 2))
         self._points, self._impulses = np.empty((64, 2)), np.empty((64, 2))
@@ -407,7 +407,7 @@ class CoupledDrum:
             K.batch_records(out, floats)
         if not placed or not _C_SETTERS.size:
             # the setters' own C calls, in their order, without pymunk's Python wrappers: mass, moment, cog, then
-            # angle, position, velocity and ω in one call of pymunk's batch setter (the same setters in this order)
+            # angle, position, velocity, ω and force in one call of pymunk's batch setter (the same setters in this order)
             # per body (where the compiled call placed, it called these)
             set_mass, set_moment, set_cog, set_batch = _SETTERS
             data.floatArray.num = 0
@@ -419,11 +419,11 @@ class CoupledDrum:
         return slots, out[:, 10:15]
 
     def _setter(self, k):
-        """pymunk's batch record (angle, position, velocity, ω) for k bodies, and a float view of its array."""
+        """pymunk's batch record (angle, position, velocity, ω, force) for k bodies, and a float view of its array."""
         if self._set_data is None or self._set_data[2] < k:
             n = max(2 * k, 16)
-            arr, values = _ffi.new("pmFloatArray *"), _ffi.new("cpFloat[]", 6 * n)
-            arr.num, arr.max, arr.arr = 0, 6 * n, values
+            arr, values = _ffi.new("pmFloatArray *"), _ffi.new("cpFloat[]", K.SET_RECORD * n)
+            arr.num, arr.max, arr.arr = 0, K.SET_RECORD * n, values
             data = _ffi.new("pmBatchedData *")
             data.fields, data.floatArray, data.intArray = _SET_FIELDS.value, arr, _ffi.NULL
             self._set_data = ((data, arr, values), np.frombuffer(_ffi.buffer(values), dtype=float), n,

@@ -263,8 +263,9 @@ def nearest_edge_grid(px, py, a, e, e2, midpoints, n_candidates, grid):
 @njit(cache=True)
 def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, edge_j, a, e, e2, midpoints,
           n_candidates, j_last, correction, offset_factor, lever, dt, gx, gy, min_mobility, out, grid):
-    """Proxy states of the active spheres, rows of ``out`` (k, 12): mass, moment, cog_local (2), angle, origin (2),
-    velocity (2), ω, and the cog (2), cog velocity (2) and ω just before the impulses, out[:, 10:15]."""
+    """Proxy states of the active spheres, rows of ``out`` (k, 17): mass, moment, cog_local (2), angle, origin (2),
+    velocity (2), ω, the cog (2), cog velocity (2) and ω just before the impulses (out[:, 10:15]), and the force
+    −M g that cancels pymunk's gravity on the proxy (out[:, 15:17])."""
     k_n = active.shape[0]
     m = q.shape[0]
     n_low = low_idx.shape[0]
@@ -353,9 +354,11 @@ def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, ed
         cx, cy = xsx + rx, xsy + ry
         vcx = vsx + omega_p * -ry
         vcy = vsy + omega_p * rx
-        vsetx = vcx - gx * dt                           # pymunk adds g·dt before the impulses
-        vsety = vcy - gy * dt
-        a_set = alpha - omega_p * dt                    # ... and moves first
+        # pymunk moves bodies first, then takes each contact's bounce from the velocities, then adds (g + f/M)·dt:
+        # with the force −M g the proxy moves with the boundary at all three (a velocity set g·dt below it instead
+        # gave every resting contact a bounce of e·g·dt and made it chatter)
+        vsetx, vsety = vcx, vcy
+        a_set = alpha - omega_p * dt
         csx = cx - vsetx * dt
         csy = cy - vsety * dt
         cs, ss = math.cos(a_set), math.sin(a_set)
@@ -370,6 +373,7 @@ def place(p_body, active, theta, w, cth, sth, q, v, modes_n, low_idx, edge_i, ed
         out[r, 10], out[r, 11] = cx, cy
         out[r, 12], out[r, 13] = vcx, vcy
         out[r, 14] = omega_p
+        out[r, 15], out[r, 16] = -out[r, 0] * gx, -out[r, 0] * gy
 
 
 @njit(cache=True)
@@ -597,7 +601,8 @@ def near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, 
                    edge_j, a, e, e2, midpoints, n_candidates, j_last, correction, offset_factor, lever, gx, gy,
                    min_mobility, out, floats, grid):
     """:func:`near_and_colour`, then, where the spheres' colours and near pieces did not change (the plan's
-    ``active`` holds), :func:`place` and the batch setter's records (angle, origin, velocity, ω) into ``floats``.
+    ``active`` holds), :func:`place` and the batch setter's records (angle, origin, velocity, ω, force) into
+    ``floats``.
     Returns (bad, dirty, placed)."""
     bad, dirty = near_and_colour(pos, vel, dt, cth, sth, q, phi_max, hub_radius, e_r, e_t, mid, half, hw, radius,
                                  prev_colour, prev_near, n_colours, p_body, near, colour)
@@ -610,12 +615,18 @@ def near_and_place(pos, vel, dt, cth, sth, q, v, phi_max, hub_radius, e_r, e_t, 
     return bad, dirty, True
 
 
+SET_RECORD = 8             # floats per proxy in pymunk's batch setter record (two_way._SET_FIELDS)
+
+
 @njit(cache=True)
 def batch_records(out, floats):
-    """pymunk's batch setter records (angle, origin x, y, velocity x, y, ω) of placed proxies (out[:, 4:10])."""
+    """pymunk's batch setter records (angle, origin x, y, velocity x, y, ω, force x, y) of placed proxies
+    (out[:, 4:10], out[:, 15:17])."""
     for r in range(out.shape[0]):
         for c in range(6):
-            floats[6 * r + c] = out[r, 4 + c]
+            floats[SET_RECORD * r + c] = out[r, 4 + c]
+        floats[SET_RECORD * r + 6] = out[r, 15]
+        floats[SET_RECORD * r + 7] = out[r, 16]
 
 
 # ---- the per-step kernels with their fixed arguments held natively ---------------------------------------------
@@ -662,7 +673,7 @@ def near_and_place_held(pos, vel, cth, sth, q, v, prev_colour, prev_near, p_body
 
 
 # ---- pymunk's C setters, called by address ----------------------------------------------------------------------
-# The proxies' mass, moment, centre of gravity and (angle, position, velocity, ω) are set per body through the C
+# The proxies' mass, moment, centre of gravity and (angle, position, velocity, ω, force) are set per body through the C
 # functions pymunk's Body properties and batch setter call (cpBodySetMass, cpBodySetMoment,
 # cpBodySetCenterOfGravity, pmSpaceBodySetIteratorFuncBatched), in that order: from Python that is four cffi calls
 # per proxy and step. The addresses are arguments (the cache holds no process's address). cpBodySetCenterOfGravity
