@@ -1141,6 +1141,22 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     return problem, q, v, a, acc, lam, i
 
 
+def _variable_inputs(mbs):
+    """integrate_variable's arguments fixed by the assembled system: (full problem, its kernel data, pxf, pyf, rotf,
+    the layout of :func:`_variable_layout`, M_γ,frame); kept with the assembly (Assemble or a change drops them: a
+    one-step driver such as the two-way drum enters the loop every step)."""
+    held = getattr(mbs._assembled, "variable_inputs", None)
+    if held is None:
+        full, rot = mbs.full, mbs.rotation
+        full_problem = mbs.problem(None)
+        held = mbs._assembled.variable_inputs = (
+            full_problem, full_problem.kernel_data(),
+            np.concatenate([rot.coords, full.nq + rot.rows]).astype(np.int64),
+            np.concatenate([rot.coords + 1, full.nq + rot.rows + 1]).astype(np.int64),
+            np.array([rot.cos, rot.sin], dtype=np.int64), _variable_layout(mbs), _inertia_t(mbs.body))
+    return held
+
+
 def _variable_layout(mbs):
     """(δ (m), γ (m, r), mode rows (m, r), ρ, frame) of the basis body in full numbering (kernels.integrate_variable)."""
     body, b = mbs.body, mbs.basis_body
@@ -1163,15 +1179,10 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     """:func:`_compiled_loop` for a :class:`VariableBasis` under frame reuse: the kernel decides and applies the
     set changes (kernels.integrate_variable); Python only for matrix refreshes, progress and checkpoints."""
     from fncf_exu.solvers import kernels
-    body, full = mbs.body, mbs.full
+    body = mbs.body
     m = body.m
-    full_problem = mbs.problem(None)
-    Pf = full_problem.kernel_data()
+    full_problem, Pf, pxf, pyf, rotf, lay_f, inertia_t = _variable_inputs(mbs)
     nt = solver.newton
-    rot = mbs.rotation
-    pxf = np.concatenate([rot.coords, full.nq + rot.rows]).astype(np.int64)
-    pyf = np.concatenate([rot.coords + 1, full.nq + rot.rows + 1]).astype(np.int64)
-    rotf = np.array([rot.cos, rot.sin], dtype=np.int64)
     rules = np.array([getattr(basis, "dwell_periods", 0.0), getattr(basis, "dwell_time", 0.0)])
     mask = np.zeros(m, dtype=bool)
     mask[problem.active_modes] = True
@@ -1180,7 +1191,6 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
     vstats = solver.__dict__.setdefault("variable_stats", {"set_changes": 0, "set_inverse_fresh": 0,
                                                            "set_inverse_updates": 0, "compiled_stretches": 0,
                                                            "set_returns": 0})
-    lay_f = _variable_layout(mbs)
     bound_f = full_problem.bound_data(solver.deflection_limits)
     ga = solver.alpha_settings
     project = bool(ga.projectVelocityAcceleration) and problem.nc > 0
@@ -1197,8 +1207,7 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
             if selection[0] == 2:
                 GA_full = solver.projection_set_inverse(full_problem, times[i], None)[1]
             proj_f = (frame_p, tables.rates, tables.accelerations, np.array([1, ga.projectionRefinementSweeps,
-                      bool(ga.projectMultipliers)], dtype=np.int64), np.zeros((1, 0)),
-                      kernels.split_columns(np.zeros((1, 0)), 1))
+                      bool(ga.projectMultipliers)], dtype=np.int64), np.zeros((1, 0)), _no_split())
         else:
             A_T, Ainv = np.zeros((0, 0)), np.zeros((0, 0))
             d = _projection_data(solver, problem, times[i], q, tables)
@@ -1210,7 +1219,7 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
                  result.selection_energy, result.q_index, result.rec_q, result.rec_v, result.lam_index, result.rec_lam)
         stop = min(n_run, (i // chunk + 1) * chunk)
         args = (q, v, a, acc, lam, mask, Jinv, Ainv, templated, Pf, tables.values, times, ints, floats, selection,
-                rules, dwell, tables.modal_loads, body.omega, _inertia_t(body), lay_f, full_problem.group, pxf, pyf,
+                rules, dwell, tables.modal_loads, body.omega, inertia_t, lay_f, full_problem.group, pxf, pyf,
                 rotf, bound_f, rec_f, J_T, G_full, A_T, GA_full, i, stop, proj_f, events, counters)
         if not loaded:
             result.kernel_load_s += _load_kernel(kernels.integrate_variable, args)
@@ -1318,12 +1327,23 @@ def _store_records(result, problem, rec, i0, i1):
         result.rec_v[i0:i1, dropped] = 0.0
 
 
+_NO_SPLIT = []
+
+
+def _no_split():
+    """The empty column split integrate_variable takes where the set inverses project (read, never written)."""
+    if not _NO_SPLIT:
+        from fncf_exu.solvers import kernels
+        _NO_SPLIT.append(kernels.split_columns(np.zeros((1, 0)), 1))
+    return _NO_SPLIT[0]
+
+
 def _load_kernel(dispatcher, args):
     """Loads ``dispatcher`` from numba's cache (or compiles it) for the types of ``args``, without running it;
     returns the seconds that took. SolveDynamic leaves them out of wall_time_s, as it leaves out kernels.warm_up:
     a one-time cost of the process (about 0.1 s for integrate_variable), not of the run."""
-    if dispatcher.signatures:          # loaded already: a run pays its own dispatch, as for every other kernel
-        return 0.0
+    if dispatcher.overloads:           # loaded already: a run pays its own dispatch, as for every other kernel
+        return 0.0                     # (.signatures hashes every argument type: ~0.15 ms a call)
     import numba
     start = time.perf_counter()
     dispatcher.compile(tuple(numba.typeof(x) for x in args))
