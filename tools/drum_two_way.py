@@ -5,7 +5,9 @@
 Runs ``fncf-exu run rotor-drum --coupling one-way`` (today's replay, fixed 50 modes) and ``--coupling two-way``
 per seed, writes ``drum_two_way.md`` (max / RMS probe deflection, peak contact force, mean drive torque after
 0.3 s, support / weight while settling, energy residuals) and ``drum_two_way.png``; then the rigid limit
-(E × 1e4, 0.3 s, seed 0): relative RMS of the sphere positions (per 60 Hz scene frame) and of the probe deflection.
+(E × 1e4, 0.3 s, seed 0): relative RMS of the sphere positions (per 60 Hz scene frame) and of the probe deflection;
+and the rigid limit on one FNCF body (:func:`rigid_same_body`): two-way against the coupled one-way (the kinematic
+rotor loading the same structure), raw and one DEM step apart, beside one-way against itself at 200 pymunk iterations.
 """
 import argparse
 import json
@@ -94,6 +96,7 @@ def main(argv=None):
              f"{pos_rms / s.sphere_radius:.2e} sphere radii); probe deflection relative RMS {probe:.2%}; two-way "
              f"energy residual {100 * rig['two-way'][1]['energy_audit']['residual_rel']:+.3f} % of the drive work.\n")
     text += solver_floor(n_frames=n, frames=frames, x2=x2)
+    text += rigid_same_body(args.rigid_t_end)
     (out / "drum_two_way.md").write_text(text)
     plot(results, out / "drum_two_way.png")
     (out / "drum_two_way.json").write_text(json.dumps(
@@ -129,6 +132,48 @@ def solver_floor(n_frames, frames, x2, t_end=0.1):
                     f"iterations) / {1e3 * np.sqrt(np.mean(np.sum((x1 - x2[k]) ** 2, axis=1))):.4f} mm (two-way rigid "
                     f"limit vs one-way at t = {frames[k]['t']:.3f} s)")
     return "\nRMS sphere-position differences: " + "; ".join(rows) + ".\n"
+
+
+def rigid_same_body(t_end, settle=0.2):
+    """The rigid limit with one structural model on both sides: CoupledDrum's one-way (the kinematic rotor, its
+    contact impulses loading the FNCF body over the same step) at 50 and 200 pymunk iterations, and two-way, all on
+    the E × 1e4 FNCF body. The two-way structure steps before the contacts it will carry (SPEC §13's staggering), so
+    its quasi-static modes show the last step's impulses: the probe compared as recorded and one DEM step apart,
+    over the settling (t ≤ ``settle``, the rotor at rest) and the whole run."""
+    from fncf_exu.app.run import parse_material
+    from fncf_exu.coupling.fncf_structure import FNCFStructure
+    from fncf_exu.rotor.cases import PROBE_NODE
+    from fncf_exu.rotor.drive import RotorDrive
+    from fncf_exu.rotor.drum import initial_sphere_positions
+    from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
+    from fncf_exu.rotor.model import rotor_modal_model
+    from fncf_exu.rotor.two_way import CoupledDrum
+    settings, geometry = DrumSettings(seed=0), RotorGeometry()
+    model = rotor_modal_model(50, material=parse_material(STIFF))
+    start = initial_sphere_positions(settings, geometry)
+    every = int(round(1.0 / 60.0 / settings.dem_dt * 2))
+    runs = {}
+    for coupling, iterations in (("one-way", 50), ("one-way", 200), ("two-way", 50)):
+        structure = FNCFStructure(model, RotorDrive(), settings.dem_dt, 0.02, t_end=t_end)
+        d = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry, start, coupling, iterations=iterations)
+        probe, frames = [], []
+
+        def record(dd, st=structure):
+            probe.append(st.node_deflection(PROBE_NODE))
+            if dd.n_steps % every == 0:
+                frames.append(dd.sphere_states()[0].copy())
+        d.run(t_end, callback=record)
+        runs[coupling, iterations] = (np.array(probe), np.array(frames))
+    (p1, x1), (p200, x200), (p2, x2) = runs["one-way", 50], runs["one-way", 200], runs["two-way", 50]
+    n_settle = int(round(settle / settings.dem_dt))
+    pos = lambda a: ", ".join(f"{1e3 * v:.4f}" for v in np.sqrt(np.mean(np.sum((a - x1) ** 2, axis=2), axis=1)))
+    row = lambda p, lag: (relative_rms(p[lag:n_settle + lag], p1[:n_settle]), relative_rms(p[lag:], p1[:p1.shape[0] - lag]))
+    (r0s, r0), (r1s, r1), (f0s, f0) = row(p2, 0), row(p2, 1), row(p200, 0)
+    return (f"\nRigid limit on one FNCF body (E × 1e4, seed 0, {t_end:g} s; two-way against the coupled one-way at "
+            f"50 pymunk iterations): probe relative RMS {r0:.2%} as recorded ({r0s:.2%} to t = {settle:g} s), "
+            f"{r1:.2%} one DEM step apart ({r1s:.2%} to t = {settle:g} s); one-way at 200 iterations: {f0:.2%} "
+            f"({f0s:.2%} to t = {settle:g} s). RMS sphere-position differences every {every} steps [mm]: two-way "
+            f"{pos(x2)}; one-way at 200 iterations {pos(x200)}.\n")
 
 
 def plot(results, path):
