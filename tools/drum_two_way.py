@@ -97,6 +97,7 @@ def main(argv=None):
              f"energy residual {100 * rig['two-way'][1]['energy_audit']['residual_rel']:+.3f} % of the drive work.\n")
     text += solver_floor(n_frames=n, frames=frames, x2=x2)
     text += rigid_same_body(args.rigid_t_end)
+    text += rigid_settling_by_dt()
     (out / "drum_two_way.md").write_text(text)
     plot(results, out / "drum_two_way.png")
     (out / "drum_two_way.json").write_text(json.dumps(
@@ -134,12 +135,9 @@ def solver_floor(n_frames, frames, x2, t_end=0.1):
     return "\nRMS sphere-position differences: " + "; ".join(rows) + ".\n"
 
 
-def rigid_same_body(t_end, settle=0.2):
-    """The rigid limit with one structural model on both sides: CoupledDrum's one-way (the kinematic rotor, its
-    contact impulses loading the FNCF body over the same step) at 50 and 200 pymunk iterations, and two-way, all on
-    the E × 1e4 FNCF body. The two-way structure steps before the contacts it will carry (SPEC §13's staggering), so
-    its quasi-static modes show the last step's impulses: the probe compared as recorded and one DEM step apart,
-    over the settling (t ≤ ``settle``, the rotor at rest) and the whole run."""
+def _same_body_runs(t_end, dem_dt, every, couplings):
+    """{(coupling, iterations): (probe every DEM step, sphere positions every ``every`` steps)} on the E × 1e4
+    FNCF body, seed 0."""
     from fncf_exu.app.run import parse_material
     from fncf_exu.coupling.fncf_structure import FNCFStructure
     from fncf_exu.rotor.cases import PROBE_NODE
@@ -148,13 +146,12 @@ def rigid_same_body(t_end, settle=0.2):
     from fncf_exu.rotor.mesher import RotorGeometry, rotor_mesh
     from fncf_exu.rotor.model import rotor_modal_model
     from fncf_exu.rotor.two_way import CoupledDrum
-    settings, geometry = DrumSettings(seed=0), RotorGeometry()
+    settings, geometry = DrumSettings(seed=0, dem_dt=dem_dt), RotorGeometry()
     model = rotor_modal_model(50, material=parse_material(STIFF))
     start = initial_sphere_positions(settings, geometry)
-    every = int(round(1.0 / 60.0 / settings.dem_dt * 2))
     runs = {}
-    for coupling, iterations in (("one-way", 50), ("one-way", 200), ("two-way", 50)):
-        structure = FNCFStructure(model, RotorDrive(), settings.dem_dt, 0.02, t_end=t_end)
+    for coupling, iterations in couplings:
+        structure = FNCFStructure(model, RotorDrive(), dem_dt, 0.02, t_end=t_end)
         d = CoupledDrum(settings, structure, rotor_mesh(geometry), geometry, start, coupling, iterations=iterations)
         probe, frames = [], []
 
@@ -164,6 +161,35 @@ def rigid_same_body(t_end, settle=0.2):
                 frames.append(dd.sphere_states()[0].copy())
         d.run(t_end, callback=record)
         runs[coupling, iterations] = (np.array(probe), np.array(frames))
+    return runs
+
+
+def rigid_settling_by_dt(dts=(1e-4, 5e-5, 2.5e-5), t_end=0.1):
+    """The settling (rotor at rest) of :func:`rigid_same_body` at three DEM steps: two-way against one-way (as
+    recorded, on the 1e-4 grid, and one DEM step apart) beside one-way at 200 against 50 pymunk iterations."""
+    rows = []
+    for dt in dts:
+        n = int(round(t_end / dt))
+        runs = _same_body_runs(t_end, dt, n, (("one-way", 50), ("one-way", 200), ("two-way", 50)))
+        (p1, x1), (p200, x200), (p2, x2) = runs["one-way", 50], runs["one-way", 200], runs["two-way", 50]
+        k = int(round(1e-4 / dt))
+        apart = lambda x: 1e3 * float(np.sqrt(np.mean(np.sum((x[-1] - x1[-1]) ** 2, axis=1))))
+        rows.append(f"| {dt:g} | {relative_rms(p2[k - 1::k], p1[k - 1::k]):.2%} | {relative_rms(p2[1:], p1[:-1]):.2%} | "
+                    f"{relative_rms(p200, p1):.2%} | {apart(x2):.4f} | {apart(x200):.4f} |")
+    return ("\nRigid-limit settling on one FNCF body (0 … %g s, rotor at rest), by DEM step:\n\n| dem-dt [s] | two-way vs "
+            "one-way, probe | one DEM step apart | one-way 200 vs 50 iterations, probe | sphere paths apart at the end, "
+            "two-way [mm] | one-way 200 vs 50 [mm] |\n|---|---|---|---|---|---|\n" % t_end) + "\n".join(rows) + "\n"
+
+
+def rigid_same_body(t_end, settle=0.2):
+    """The rigid limit with one structural model on both sides: CoupledDrum's one-way (the kinematic rotor, its
+    contact impulses loading the FNCF body over the same step) at 50 and 200 pymunk iterations, and two-way, all on
+    the E × 1e4 FNCF body. The two-way structure steps before the contacts it will carry (SPEC §13's staggering), so
+    its quasi-static modes show the last step's impulses: the probe compared as recorded and one DEM step apart,
+    over the settling (t ≤ ``settle``, the rotor at rest) and the whole run."""
+    settings = DrumSettings(seed=0)
+    every = int(round(1.0 / 60.0 / settings.dem_dt * 2))
+    runs = _same_body_runs(t_end, settings.dem_dt, every, (("one-way", 50), ("one-way", 200), ("two-way", 50)))
     (p1, x1), (p200, x200), (p2, x2) = runs["one-way", 50], runs["one-way", 200], runs["two-way", 50]
     n_settle = int(round(settle / settings.dem_dt))
     pos = lambda a: ", ".join(f"{1e3 * v:.4f}" for v in np.sqrt(np.mean(np.sum((a - x1) ** 2, axis=2), axis=1)))
