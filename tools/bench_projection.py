@@ -2,9 +2,10 @@
 
 rotor-cyclic, 50 modes, compact form, dt 1e-4, 1 s, fixed basis, in two setups: the landed one (undamped,
 from rest) and the command line's default (``fncf-exu run rotor-cyclic``: modal damping ζ 0.02, static
-start). For each: stepping wall time with ``generalizedAlpha.projectVelocityAcceleration`` on and off,
-alternating, median of the per-pair ratios and the ratio of the fastest runs; the probe deflection's
-relative RMS change. Then the compiled projection (constraint-row sweeps with the cached, rotated inverse)
+start). For each, with ``generalizedAlpha.projectVelocityAcceleration`` on and off, alternating: the step time
+(``info["stepping_time_s"]``, inside the compiled step kernels) and the run's wall time (which adds the run's
+set-up: the iteration matrix and, with the projection, its one inverse per active set), each as the median of
+the per-pair ratios and the ratio of the fastest runs; the probe deflection's relative RMS change. Then the compiled projection (constraint-row sweeps with the cached, rotated inverse)
 against the exact mass-orthogonal projection of the numpy reference at the same states.
 
     python tools/bench_projection.py [--repeats 7] [--sweeps 2] [--out out]
@@ -116,15 +117,24 @@ def main(argv=None):
     summary = {"case": "rotor-cyclic, 50 modes, compact, dt 1e-4, 1 s, fixed basis", "setups": {}}
     for name, (zeta, static) in SETUPS.items():
         walls = {True: [], False: []}
+        steps = {True: [], False: []}
         results = {}
         for rep in range(args.repeats):
             for project in ((True, False) if rep % 2 else (False, True)):
                 r = run(model, project, args.sweeps, multipliers=not args.no_multipliers, damping_ratio=zeta,
                         static=static)
                 walls[project].append(r.info["wall_time_s"])
+                steps[project].append(r.info["stepping_time_s"])
                 results[project] = r
         ratios = [a / b for a, b in zip(walls[True], walls[False])]
+        step_ratios = [a / b for a, b in zip(steps[True], steps[False])]
         summary["setups"][name] = {
+            "step_on_s": float(np.median(steps[True])), "step_off_s": float(np.median(steps[False])),
+            "step_extra_cost_percent": 100 * (float(np.median(step_ratios)) - 1),
+            "step_extra_cost_percent_fastest_runs": 100 * (min(steps[True]) / min(steps[False]) - 1),
+            "step_ratios": [round(x, 4) for x in step_ratios],
+            "set_up_on_s": float(np.median(np.array(walls[True]) - np.array(steps[True]))),
+            "set_up_off_s": float(np.median(np.array(walls[False]) - np.array(steps[False]))),
             "wall_on_s": float(np.median(walls[True])), "wall_off_s": float(np.median(walls[False])),
             "median_ratio": float(np.median(ratios)), "ratios": [round(x, 4) for x in ratios],
             "extra_cost_percent": 100 * (float(np.median(ratios)) - 1),
@@ -134,7 +144,7 @@ def main(argv=None):
             "newton_iterations_on": results[True].info["newton_iterations"],
             "newton_iterations_off": results[False].info["newton_iterations"],
         }
-        print(name, {k: v for k, v in summary["setups"][name].items() if k != "ratios"}, file=sys.stderr)
+        print(name, {k: v for k, v in summary["setups"][name].items() if "ratios" not in k}, file=sys.stderr)
     summary.update({"compiled_vs_exact_projection": projection_accuracy(model, args.sweeps), "sweeps": args.sweeps,
                     "multipliers": not args.no_multipliers})
     out = Path(args.out)

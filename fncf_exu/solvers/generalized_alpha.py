@@ -111,6 +111,7 @@ class SolverStatistics:
     factorizations: int = 0
     cache_hits: int = 0
     projection_factorizations: int = 0
+    stepping_time_s: float = 0.0        # inside the compiled step kernels: the steps without the run's set-up
 
 
 class FactorizationCache:

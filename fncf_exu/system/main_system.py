@@ -1105,10 +1105,13 @@ def _compiled_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         floats = solver.kernel_floats(h, frame0, CONVERGED_CONSTRAINTS)
         rec = _record_data(result, problem)
         stop = min(n_run, (i // chunk + 1) * chunk)
+        basis_data, bound_data = problem.basis_data(dwell, tables.modal_loads), problem.bound_data(solver.deflection_limits)
+        projection = _projection_data(solver, problem, times[i], q, tables)
+        kernel_start = time.perf_counter()
         status, i_ret, iterations, norms, selection[3] = kernels.integrate(
             q, v, a, acc, lam, P, tables.values, times, Jinv, problem.group, problem._px, problem._py, ints, floats,
-            selection, problem.basis_data(dwell, tables.modal_loads), problem.bound_data(solver.deflection_limits), rec, i, stop,
-            _projection_data(solver, problem, times[i], q, tables))
+            selection, basis_data, bound_data, rec, i, stop, projection)
+        solver.stats.stepping_time_s += time.perf_counter() - kernel_start
         _store_records(result, problem, rec, i, i_ret + (1 if status == kernels.SELECT else 0))
         solver.stats.newton_iterations += iterations
         solver.stats.factorizations += int(norms[3])
@@ -1224,8 +1227,10 @@ def _variable_loop(mbs, solver, basis, result, problem, times, tables, h, progre
         if not loaded:
             result.kernel_load_s += _load_kernel(kernels.integrate_variable, args)
             loaded = True
+        kernel_start = time.perf_counter()
         (status, i_ret, iterations, norms, q, v, a, acc, lam, mask, Jinv, Ainv, templated, events) = \
             kernels.integrate_variable(*args)
+        solver.stats.stepping_time_s += time.perf_counter() - kernel_start
         new_active = np.flatnonzero(mask)
         if not np.array_equal(new_active, problem.active_modes):
             problem = mbs.problem(new_active)
@@ -1327,17 +1332,6 @@ def _store_records(result, problem, rec, i0, i1):
         result.rec_v[i0:i1, dropped] = 0.0
 
 
-_NO_SPLIT = []
-
-
-def _no_split():
-    """The empty column split integrate_variable takes where the set inverses project (read, never written)."""
-    if not _NO_SPLIT:
-        from fncf_exu.solvers import kernels
-        _NO_SPLIT.append(kernels.split_columns(np.zeros((1, 0)), 1))
-    return _NO_SPLIT[0]
-
-
 def _load_kernel(dispatcher, args):
     """Loads ``dispatcher`` from numba's cache (or compiles it) for the types of ``args``, without running it;
     returns the seconds that took. SolveDynamic leaves them out of wall_time_s, as it leaves out kernels.warm_up:
@@ -1355,7 +1349,7 @@ def _info(solver, basis, wall):
     return {"wall_time_s": wall, "steps": s.steps, "newton_iterations": s.newton_iterations,
             "jacobian_updates": s.jacobian_updates, "factorizations": s.factorizations,
             "factorization_cache_hits": s.cache_hits, "factorization_cache_size": len(solver.cache),
-            "projection_factorizations": s.projection_factorizations,
+            "projection_factorizations": s.projection_factorizations, "stepping_time_s": s.stepping_time_s,
             **getattr(solver, "variable_stats", {}), **basis.summary()}
 
 

@@ -227,6 +227,7 @@ class DynamicSolver:
                                                   self._selection, basis, bound, rec, projection[1])
                     projection = (solver.cache.get((problem.key, "projection-columns")), projection[1], held)
                     self._step_args = args[:-1] + (projection,)
+            kernel_start = time.perf_counter()
             if projection[2] is not None:
                 status, i_ret, iterations, norms, self._selection[3] = kernels.integrate_held(
                     projection[2], self._q, self._v, self._a, self._acc, self._lam, i, i + 1)
@@ -234,6 +235,7 @@ class DynamicSolver:
                 status, i_ret, iterations, norms, self._selection[3] = kernels.integrate(
                     self._q, self._v, self._a, self._acc, self._lam, P, tables.values, times, Jinv, group, px, py,
                     ints, floats, self._selection, basis, bound, rec, i, i + 1, projection[1])
+            solver.stats.stepping_time_s += time.perf_counter() - kernel_start
             if dropped:
                 ms._store_records(result, problem, rec, i, i_ret)
             solver.stats.newton_iterations += iterations
