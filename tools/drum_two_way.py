@@ -21,6 +21,8 @@ from fncf_exu.app.tooling import add_output_options, output_dir, run_tool
 from fncf_exu.rotor.drum import DrumSettings
 
 STIFF = "2.5e13,0.39,1140.0,0.020"      # polyamide with E × 1e4
+# the rigid limit on one FNCF body: the coupled one-way at 50 and 200 pymunk iterations, and two-way
+SAME_BODY_RUNS = (("one-way", 50), ("one-way", 200), ("two-way", 50))
 
 
 def one_way_measures(out, arrays, t_end):
@@ -170,7 +172,7 @@ def rigid_settling_by_dt(dts=(1e-4, 5e-5, 2.5e-5), t_end=0.1):
     rows = []
     for dt in dts:
         n = int(round(t_end / dt))
-        runs = _same_body_runs(t_end, dt, n, (("one-way", 50), ("one-way", 200), ("two-way", 50)))
+        runs = _same_body_runs(t_end, dt, n, SAME_BODY_RUNS)
         (p1, x1), (p200, x200), (p2, x2) = runs["one-way", 50], runs["one-way", 200], runs["two-way", 50]
         k = int(round(1e-4 / dt))
         apart = lambda x: 1e3 * float(np.sqrt(np.mean(np.sum((x[-1] - x1[-1]) ** 2, axis=1))))
@@ -189,7 +191,7 @@ def rigid_same_body(t_end, settle=0.2):
     over the settling (t ≤ ``settle``, the rotor at rest) and the whole run."""
     settings = DrumSettings(seed=0)
     every = int(round(1.0 / 60.0 / settings.dem_dt * 2))
-    runs = _same_body_runs(t_end, settings.dem_dt, every, (("one-way", 50), ("one-way", 200), ("two-way", 50)))
+    runs = _same_body_runs(t_end, settings.dem_dt, every, SAME_BODY_RUNS)
     (p1, x1), (p200, x200), (p2, x2) = runs["one-way", 50], runs["one-way", 200], runs["two-way", 50]
     n_settle = int(round(settle / settings.dem_dt))
     pos = lambda a: ", ".join(f"{1e3 * v:.4f}" for v in np.sqrt(np.mean(np.sum((a - x1) ** 2, axis=2), axis=1)))
