@@ -73,11 +73,13 @@ def test_compiled_projection_matches_exact(loaded_states):
         lam_dense = lam.copy()
         for lam_x, sp in ((lam_dense, dense), (lam, split)):
             vx, ax, accx = (np.array(x, dtype=float) for x in (st.v, st.a, st.acc))
+            weighted = False                # the acceleration level reuses the velocity level's weights
             for level in range(2):
-                kernels._project_level(vx if level == 0 else ax, lam_x, level, q, vx, ax, F, F1, F2, P, sp,
-                                       frame[0], problem._rot[0], problem._rot[1], px[qsel], py[qsel],
-                                       px[csel] - nq, py[csel] - nq, 2, True, accx, c_acc, g, d,
-                                       kernels.projection_level_work(nq, nc))
+                weighted = kernels._project_level(vx if level == 0 else ax, lam_x, level, q, vx, ax, F, F1, F2, P,
+                                                  sp, frame[0], problem._rot[0], problem._rot[1], px[qsel],
+                                                  py[qsel], px[csel] - nq, py[csel] - nq, 2, True, accx, c_acc, g,
+                                                  d, kernels.projection_level_work(nq, nc), weighted)[2]
+            assert weighted
             for x, x_e in ((vx, v_e), (ax, a_e), (accx, acc_e)):
                 assert np.max(np.abs(x - x_e)) <= 1e-13 * np.max(np.abs(x_e))
         # λ takes the multiplier rows of the template's Pc, not refined: the split must not change it

@@ -95,10 +95,12 @@ def compiled_projection(solver, problem, t1, q, v, a, acc, lam, c_acc, sweeps):
     Pc, frame, split = solver.projection_columns(problem, t1, q)
     px, py = problem._px, problem._py
     qsel, csel = px < nq, px >= nq
+    weighted = False
     for level in range(2):
-        kernels._project_level(v if level == 0 else a, lam, level, q, v, a, F, F1, F2, P, split, frame[0],
-                               problem._rot[0], problem._rot[1], px[qsel], py[qsel], px[csel] - nq, py[csel] - nq,
-                               sweeps, True, acc, c_acc, g, d, kernels.projection_level_work(nq, nc))
+        weighted = kernels._project_level(v if level == 0 else a, lam, level, q, v, a, F, F1, F2, P, split,
+                                          frame[0], problem._rot[0], problem._rot[1], px[qsel], py[qsel],
+                                          px[csel] - nq, py[csel] - nq, sweeps, True, acc, c_acc, g, d,
+                                          kernels.projection_level_work(nq, nc), weighted)[2]
 
 
 def main(argv=None):

@@ -202,12 +202,13 @@ def split_columns(Pc, nq, dense_fraction=0.25, woodbury=None):
             np.ascontiguousarray(Pc[s_row, s_col]), int(np.sum(s_row < nq))) + tuple(woodbury)
 
 
-def woodbury_columns(inverse, A, nq, rot_c, rot_s, n_functions):
+def woodbury_columns(inverse, A, nq, rot_c, rot_s):
     """(A⁻¹[:, ρ]ᵀ, C_q[:, ρ]ᵀ of the template, memo) for the rank-4 correction of :func:`_project_level`:
-    rotated back to the template's frame, C_q differs from the template's only in its two ρ columns."""
+    rotated back to the template's frame, C_q differs from the template's only in its two ρ columns. memo:
+    the velocity level's weights, reused by the acceleration level of the same step (:func:`_woodbury_weights`)."""
     nc = A.shape[0] - nq
     return (np.ascontiguousarray(inverse[:, [rot_c, rot_s]].T), np.ascontiguousarray(A[nq:, [rot_c, rot_s]].T),
-            np.full(nq + n_functions + 4 * nc + 16, np.nan))
+            np.full(4 * nc + 16, np.nan))
 
 
 @njit(cache=True)
@@ -391,39 +392,23 @@ def _invert_small(K, W):
 
 
 @leaf
-def _woodbury_weights(q, F, P, split, phi, c, s, rot_c, rot_s, cpx, cpy, g, gd, wk):
+def _woodbury_weights(q, F, P, split, phi, c, s, rot_c, rot_s, cpx, cpy, g, gd, wk, reuse):
     """The rank-4 correction of the template's inverse, in the template's frame: with ΔA = U Vᵀ,
     U = [e_ρ, w], V = [w, e_ρ], w = [0; ΔC_ρ] (ΔC_ρ: the ρ columns of R_cᵀ C_q(q) R_q − C_q(template)),
     A⁻¹ b = A_t⁻¹ b − A_t⁻¹ U y, y = (I + Vᵀ A_t⁻¹ U)⁻¹ Vᵀ A_t⁻¹ b, b = [0; −g]: g becomes g + ΔC_ρ y_w
     in place and A_t⁻¹[:, ρ] y_ρ (returned y[:2]) adds to the applied columns. The 4×4 system depends on
-    (q, F) only: memoised on them (the acceleration level reuses the velocity level's). ``wk``: work
-    (4 + 2 nc + 32): y (4) on return, then C and the 4×4 inversion's."""
+    (q, F) only: kept in the split's memo, and with ``reuse`` (the acceleration level after the velocity level
+    of the same step, same q and F) taken from it, not rebuilt. ``wk``: work (4 + 2 nc + 32): y (4) on return,
+    then C and the 4×4 inversion's."""
     col, ct, memo = split[8], split[9], split[10]
     nq = q.size
     nc = g.size
     cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
     cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
-    nk = memo.size - 4 * nc - 16              # memo = [q, F | ΔC_ρ | Pc[nq:] ΔC_ρ | (I + Vᵀ A_t⁻¹ U)⁻¹]
-    same = nk == nq + F.size
-    if same:
-        for i in range(nq):
-            if memo[i] != q[i]:
-                same = False
-                break
-    if same:
-        for i in range(F.size):
-            if memo[nq + i] != F[i]:
-                same = False
-                break
-    dC = memo[nk:nk + 2 * nc].reshape((2, nc))
-    h = memo[nk + 2 * nc:nk + 4 * nc].reshape((2, nc))
-    K = memo[nk + 4 * nc:].reshape((4, 4))
-    if not same:
-        if nk == nq + F.size:
-            for i in range(nq):          # written out: an array assignment needs numba's runtime
-                memo[i] = q[i]
-            for i in range(F.size):
-                memo[nq + i] = F[i]
+    dC = memo[:2 * nc].reshape((2, nc))       # memo = [ΔC_ρ | Pc[nq:] ΔC_ρ | (I + Vᵀ A_t⁻¹ U)⁻¹]
+    h = memo[2 * nc:4 * nc].reshape((2, nc))
+    K = memo[4 * nc:].reshape((4, 4))
+    if not reuse:
         C = wk[4:4 + 2 * nc].reshape((2, nc))   # C_q(q)[:, ρ]ᵀ, then in the template's frame: R_cᵀ C_q R_q
         C[:, :] = 0.0
         for t in range(cq_row.size):
@@ -507,12 +492,14 @@ def projection_level_work(nq, nc):
 
 @leaf
 def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, rot_s, qpx, qpy, cpx, cpy, sweeps,
-                   with_lam, acc, c_acc, g, d, wk):
+                   with_lam, acc, c_acc, g, d, wk, reuse):
     """One mass-orthogonal projection: x += Δx with [[M, C_qᵀ], [C_q, 0]] [Δx; μ] = [0; −g(x)], g the
     velocity (g_of 0) or acceleration (g_of 1) constraints; at the acceleration level μ corrects λ and acc
-    follows q̈. ``split``: the cached Pc of :func:`split_columns`. Returns the last |g|∞ and whether the sweeps
-    stagnated (a stale Pc). With the ρ columns of ``split`` (:func:`woodbury_columns`) one exact solve:
-    the template's inverse plus the rank-4 (Woodbury) correction of the ρ columns of C_q, no sweeps.
+    follows q̈. ``split``: the cached Pc of :func:`split_columns`. Returns the last |g|∞, whether the sweeps
+    stagnated (a stale Pc) and whether the split's memo now holds the Woodbury weights at (q, F). With the ρ
+    columns of ``split`` (:func:`woodbury_columns`) one exact solve: the template's inverse plus the rank-4
+    (Woodbury) correction of the ρ columns of C_q, no sweeps; ``reuse``: the weights in the memo are this
+    (q, F)'s (the velocity level's return, passed to the acceleration level of the same step).
     ``wk``: work (:func:`projection_level_work`)."""
     nq, nc = x.size, g.size
     phi = np.arctan2(q[rot_s], q[rot_c]) - frame_p if rot_c >= 0 else 0.0
@@ -525,23 +512,23 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
     col = split[8]
     if col.shape[0] == 2 and rot_c >= 0:
         if gmax <= 1e-15 * xmax:
-            return gmax, False
+            return gmax, False, reuse
         if phi != 0.0:
             _rotate_cs(g, cpx, cpy, cph, -sph)
-        _woodbury_weights(q, F, P, split, phi, cph, sph, rot_c, rot_s, cpx, cpy, g, gd, wy)
+        _woodbury_weights(q, F, P, split, phi, cph, sph, rot_c, rot_s, cpx, cpy, g, gd, wy, reuse)
         y = wy[:4]
         _apply_columns(split, g, d[:rows], gd, g_of == 0)
         for i in range(rows):
             d[i] += y[0] * col[0, i] + y[1] * col[1, i]
         _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, cph, sph, qpx, qpy, cpx, cpy)
-        return gmax, False
+        return gmax, False, True
     for sweep in range(1 + sweeps):
         if sweep > 0:                       # |x|∞ moves by the (tiny) corrections only: keep the first
             gmax = _level_rows(g_of, q, v, x, F, F1, F2, P, g)[0]
         if gmax <= 1e-15 * xmax:            # round-off: projected
-            return gmax, False
+            return gmax, False, False
         if sweep > 0 and gmax > 0.5 * prev:
-            return gmax, gmax > 1e-9 * xmax
+            return gmax, gmax > 1e-9 * xmax, False
         if sweep > 0 and gmax * (gmax / prev) <= 1e-16 * xmax:
             sweeps = sweep                  # the measured contraction puts the next g far below round-off
         prev = gmax
@@ -551,7 +538,7 @@ def _project_level(x, lam, g_of, q, v, a, F, F1, F2, P, split, frame_p, rot_c, r
         _correct(x, lam, acc, d, nq, nc, g_of, c_acc, with_lam, phi, cph, sph, qpx, qpy, cpx, cpy)
         if sweep == sweeps:
             break
-    return gmax, False
+    return gmax, False, False
 
 
 @leaf
@@ -1384,10 +1371,11 @@ def integrate(q, v, a, acc, lam, P, F_table, t_table, Jinv, group, px, py, ints,
                                                     F2_table[i], P, Pc, A_work, with_lam, acc, c_acc, g_work,
                                                     d_work, d2_work, 8 + sweeps, pconst, w_work)
         elif project and nc > 0:
+            weighted = False
             for level in range(2):
-                _project_level(v if level == 0 else a, lam, level, q, v, a, F, F1_table[i], F2_table[i], P, split,
-                               frame_p_arr[0], ints[0], ints[1], qpx, qpy, cpx, cpy, sweeps, with_lam, acc, c_acc,
-                               g_work, d_work, pl_work)
+                weighted = _project_level(v if level == 0 else a, lam, level, q, v, a, F, F1_table[i], F2_table[i],
+                                          P, split, frame_p_arr[0], ints[0], ints[1], qpx, qpy, cpx, cpy, sweeps,
+                                          with_lam, acc, c_acc, g_work, d_work, pl_work, weighted)[2]
         rec_residual[i] = _constraint_max(q, F, P, c_work)
         if not rec_residual[i] <= selection[5]:
             norms[1] = rec_residual[i]
@@ -1683,7 +1671,7 @@ def set_inverse(G, S_old, S_new, T, G_full, from_template):
 
 
 @njit(cache=True)
-def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, n_functions, dense_fraction=0.25):
+def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, dense_fraction=0.25):
     """:func:`split_columns` with its Woodbury columns (:func:`woodbury_columns`), compiled: ``A_ct`` the
     template's C_q[:, ρ]ᵀ (2, nc)."""
     nr, ncol = Pc.shape
@@ -1752,7 +1740,7 @@ def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, n_functions, dense_
         wc[0, i] = Ainv[i, rot_c]
         wc[1, i] = Ainv[i, rot_s]
     nc = n - nq
-    memo = np.full(nq + n_functions + 4 * nc + 16, np.nan)
+    memo = np.full(4 * nc + 16, np.nan)
     return (Dt, rows, cols, n_dq, s_row, s_col, s_val, n_sq, wc, A_ct.copy(), memo)
 
 
@@ -1808,7 +1796,7 @@ def _set_data(active_mask, lay_f, Pf, nqf, ncf, group_f, pxf, pyf, rotf, bound_f
 
 
 @njit(cache=True)
-def _set_projection(Ainv, A_T, S, nq, rot, n_functions):
+def _set_projection(Ainv, A_T, S, nq, rot):
     """(Pc, q pairs, λ pairs, split) of the projection on an active set from its A⁻¹."""
     n = S.size
     nc = n - nq
@@ -1817,7 +1805,7 @@ def _set_projection(Ainv, A_T, S, nq, rot, n_functions):
     for i in range(nc):
         A_ct[0, i] = A_T[S[nq + i], S[rot[0]]]
         A_ct[1, i] = A_T[S[nq + i], S[rot[1]]]
-    split = split_columns_compiled(Pc, nq, Ainv, A_ct, rot[0], rot[1], n_functions)
+    split = split_columns_compiled(Pc, nq, Ainv, A_ct, rot[0], rot[1])
     return Pc, split
 
 
@@ -1901,14 +1889,13 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
     delta_f, gamma_f, rho_f = lay_f[0], lay_f[1], lay_f[3]
     rule = int(selection[0])
     thr_abs, thr_rel, hysteresis = selection[1], selection[2], selection[4]
-    n_fn = F_table.shape[1]
     keep_q, keep_c, S, P, group, px, py, rot, basis, bound, rq_pos, rl_pos = _set_data(
         active_mask, lay_f, Pf, nqf, ncf, group_f, pxf, pyf, rotf, bound_f, (q_index, lam_index), dwell_until,
         modal_loads, omega, mgf)
     nq = keep_q.size
     Pc, split = Pc0, split0
     if project:
-        Pc, split = _set_projection(Ainv, A_T, S, nq, rot, n_fn)
+        Pc, split = _set_projection(Ainv, A_T, S, nq, rot)
     qpx, qpy = _pairs(px, py, nq, True)
     cpx, cpy = _pairs(px, py, nq, False)
     step_ints = ints.copy()
@@ -2055,7 +2042,7 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
             counters[3 if how == 1 else 4] += 1
             if project:
                 Ainv = set_inverse(Ainv, S_old, S, A_T, GA_full, True)[0]
-                Pc, split = _set_projection(Ainv, A_T, S, keep_q.size, rot, n_fn)
+                Pc, split = _set_projection(Ainv, A_T, S, keep_q.size, rot)
             qpx, qpy = _pairs(px, py, keep_q.size, True)
             cpx, cpy = _pairs(px, py, keep_q.size, False)
         jinv_template = True
