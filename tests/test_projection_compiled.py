@@ -69,7 +69,7 @@ def test_compiled_projection_matches_exact(loaded_states):
         v_e, a_e, acc_e, lam_e = exact.project_state(problem, t1, q, v, a, acc, lam, c_acc)
         Pc, frame, split = compiled.projection_columns(problem, t1, q)
         dense = kernels.split_columns(Pc, nq, dense_fraction=-1.0,      # all of Pc as one block: no split
-                                      woodbury=(split[8], split[9], split[10].copy()))
+                                      woodbury=split[8:10] + (split[10].copy(),) + split[11:])
         lam_dense = lam.copy()
         for lam_x, sp in ((lam_dense, dense), (lam, split)):
             vx, ax, accx = (np.array(x, dtype=float) for x in (st.v, st.a, st.acc))

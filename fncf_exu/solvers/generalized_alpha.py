@@ -402,7 +402,7 @@ class GeneralizedAlpha:
         from fncf_exu.solvers import kernels
         Pc = np.ascontiguousarray(inverse[:, nq:])
         rot_c, rot_s = problem._rot[0], problem._rot[1]
-        woodbury = (kernels.woodbury_columns(inverse, A, nq, rot_c, rot_s) if rot_c >= 0
+        woodbury = (kernels.woodbury_columns(inverse, A, nq, rot_c, rot_s, problem.kernel_data()) if rot_c >= 0
                     else None)
         cached = (Pc, np.array([frame]), kernels.split_columns(Pc, nq, woodbury=woodbury))
         self.cache.put(key, cached)

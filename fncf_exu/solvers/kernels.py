@@ -196,19 +196,44 @@ def split_columns(Pc, nq, dense_fraction=0.25, woodbury=None):
     rest[np.ix_(rows, cols)] = False
     s_row, s_col = np.nonzero(rest)                           # row-major: q rows first
     if woodbury is None:                # no ρ-column correction: the kernel sweeps
-        woodbury = (np.zeros((0, Pc.shape[0])), np.zeros((0, Pc.shape[1])), np.zeros(0))
+        woodbury = (np.zeros((0, Pc.shape[0])), np.zeros((0, Pc.shape[1])), np.zeros(0),
+                    np.zeros((0, 4), dtype=np.int64), np.zeros((0, 3), dtype=np.int64))
     return (np.ascontiguousarray(Pc[np.ix_(rows, cols)].T), rows.astype(np.int64), cols.astype(np.int64),
             int(np.sum(rows < nq)), s_row.astype(np.int64), s_col.astype(np.int64),
             np.ascontiguousarray(Pc[s_row, s_col]), int(np.sum(s_row < nq))) + tuple(woodbury)
 
 
-def woodbury_columns(inverse, A, nq, rot_c, rot_s):
-    """(A⁻¹[:, ρ]ᵀ, C_q[:, ρ]ᵀ of the template, memo) for the rank-4 correction of :func:`_project_level`:
-    rotated back to the template's frame, C_q differs from the template's only in its two ρ columns. memo:
-    the velocity level's weights, reused by the acceleration level of the same step (:func:`_woodbury_weights`)."""
+def woodbury_columns(inverse, A, nq, rot_c, rot_s, P):
+    """(A⁻¹[:, ρ]ᵀ, C_q[:, ρ]ᵀ of the template, memo, the constraint terms in ρ (:func:`rho_terms`)) for the
+    rank-4 correction of :func:`_project_level`: rotated back to the template's frame, C_q differs from the
+    template's only in its two ρ columns. memo: the velocity level's weights, reused by the acceleration level of
+    the same step (:func:`_woodbury_weights`)."""
     nc = A.shape[0] - nq
     return (np.ascontiguousarray(inverse[:, [rot_c, rot_s]].T), np.ascontiguousarray(A[nq:, [rot_c, rot_s]].T),
-            np.full(4 * nc + 16, np.nan))
+            np.full(4 * nc + 16, np.nan)) + rho_terms(P, rot_c, rot_s)
+
+
+@njit(cache=True)
+def rho_terms(P, rot_c, rot_s):
+    """The entries of C_q[:, ρ] by term, in term order: (term, row, partner, ρ column 0/1) of the bilinear terms
+    (the entry is coef × q[partner]; a term in both ρ coordinates gives two) and (term, row, ρ column) of the
+    linear ones (coef × F[fn])."""
+    cq_row, cq_j, cq_k = P[7], P[8], P[9]
+    cl_row, cl_j = P[11], P[12]
+    rq = np.empty((2 * cq_row.size, 4), dtype=np.int64)
+    n = 0
+    for t in range(cq_row.size):
+        for own, partner in ((cq_j[t], cq_k[t]), (cq_k[t], cq_j[t])):
+            if own == rot_c or own == rot_s:
+                rq[n, 0], rq[n, 1], rq[n, 2], rq[n, 3] = t, cq_row[t], partner, 0 if own == rot_c else 1
+                n += 1
+    rl = np.empty((cl_row.size, 3), dtype=np.int64)
+    m = 0
+    for t in range(cl_row.size):
+        if cl_j[t] == rot_c or cl_j[t] == rot_s:
+            rl[m, 0], rl[m, 1], rl[m, 2] = t, cl_row[t], 0 if cl_j[t] == rot_c else 1
+            m += 1
+    return np.ascontiguousarray(rq[:n]), np.ascontiguousarray(rl[:m])
 
 
 @njit(cache=True)
@@ -403,29 +428,20 @@ def _woodbury_weights(q, F, P, split, phi, c, s, rot_c, rot_s, cpx, cpy, g, gd, 
     col, ct, memo = split[8], split[9], split[10]
     nq = q.size
     nc = g.size
-    cq_row, cq_j, cq_k, cq_coef = P[7], P[8], P[9], P[10]
-    cl_row, cl_j, cl_coef, cl_fn = P[11], P[12], P[13], P[14]
+    cq_coef, cl_coef, cl_fn = P[10], P[13], P[14]
     dC = memo[:2 * nc].reshape((2, nc))       # memo = [ΔC_ρ | Pc[nq:] ΔC_ρ | (I + Vᵀ A_t⁻¹ U)⁻¹]
     h = memo[2 * nc:4 * nc].reshape((2, nc))
     K = memo[4 * nc:].reshape((4, 4))
     if not reuse:
         C = wk[4:4 + 2 * nc].reshape((2, nc))   # C_q(q)[:, ρ]ᵀ, then in the template's frame: R_cᵀ C_q R_q
         C[:, :] = 0.0
-        for t in range(cq_row.size):
-            r, j, k, cf = _u(cq_row[t]), cq_j[t], cq_k[t], cq_coef[t]
-            if j == rot_c:
-                C[0, r] += cf * q[_u(k)]
-            elif j == rot_s:
-                C[1, r] += cf * q[_u(k)]
-            if k == rot_c:
-                C[0, r] += cf * q[_u(j)]
-            elif k == rot_s:
-                C[1, r] += cf * q[_u(j)]
-        for t in range(cl_row.size):
-            if cl_j[t] == rot_c:
-                C[0, _u(cl_row[t])] += cl_coef[t] * F[_u(cl_fn[t])]
-            elif cl_j[t] == rot_s:
-                C[1, _u(cl_row[t])] += cl_coef[t] * F[_u(cl_fn[t])]
+        rq, rl = split[11], split[12]
+        for e in range(rq.shape[0]):
+            t, r, p, w = _u(rq[e, 0]), _u(rq[e, 1]), _u(rq[e, 2]), _u(rq[e, 3])
+            C[w, r] += cq_coef[t] * q[p]
+        for e in range(rl.shape[0]):
+            t, r, w = _u(rl[e, 0]), _u(rl[e, 1]), _u(rl[e, 2])
+            C[w, r] += cl_coef[t] * F[_u(cl_fn[t])]
         for i in range(nc):
             dC[0, i] = c * C[0, i] + s * C[1, i]
             dC[1, i] = c * C[1, i] - s * C[0, i]
@@ -1671,9 +1687,9 @@ def set_inverse(G, S_old, S_new, T, G_full, from_template):
 
 
 @njit(cache=True)
-def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, dense_fraction=0.25):
+def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, P, dense_fraction=0.25):
     """:func:`split_columns` with its Woodbury columns (:func:`woodbury_columns`), compiled: ``A_ct`` the
-    template's C_q[:, ρ]ᵀ (2, nc)."""
+    template's C_q[:, ρ]ᵀ (2, nc), ``P`` the kernel data whose ρ terms the correction reads."""
     nr, ncol = Pc.shape
     pmax = 0.0
     for i in range(nr):
@@ -1741,7 +1757,8 @@ def split_columns_compiled(Pc, nq, Ainv, A_ct, rot_c, rot_s, dense_fraction=0.25
         wc[1, i] = Ainv[i, rot_s]
     nc = n - nq
     memo = np.full(4 * nc + 16, np.nan)
-    return (Dt, rows, cols, n_dq, s_row, s_col, s_val, n_sq, wc, A_ct.copy(), memo)
+    rq, rl = rho_terms(P, rot_c, rot_s)
+    return (Dt, rows, cols, n_dq, s_row, s_col, s_val, n_sq, wc, A_ct.copy(), memo, rq, rl)
 
 
 @njit(cache=True)
@@ -1796,7 +1813,7 @@ def _set_data(active_mask, lay_f, Pf, nqf, ncf, group_f, pxf, pyf, rotf, bound_f
 
 
 @njit(cache=True)
-def _set_projection(Ainv, A_T, S, nq, rot):
+def _set_projection(Ainv, A_T, S, nq, rot, P):
     """(Pc, q pairs, λ pairs, split) of the projection on an active set from its A⁻¹."""
     n = S.size
     nc = n - nq
@@ -1805,7 +1822,7 @@ def _set_projection(Ainv, A_T, S, nq, rot):
     for i in range(nc):
         A_ct[0, i] = A_T[S[nq + i], S[rot[0]]]
         A_ct[1, i] = A_T[S[nq + i], S[rot[1]]]
-    split = split_columns_compiled(Pc, nq, Ainv, A_ct, rot[0], rot[1])
+    split = split_columns_compiled(Pc, nq, Ainv, A_ct, rot[0], rot[1], P)
     return Pc, split
 
 
@@ -1895,7 +1912,7 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
     nq = keep_q.size
     Pc, split = Pc0, split0
     if project:
-        Pc, split = _set_projection(Ainv, A_T, S, nq, rot)
+        Pc, split = _set_projection(Ainv, A_T, S, nq, rot, P)
     qpx, qpy = _pairs(px, py, nq, True)
     cpx, cpy = _pairs(px, py, nq, False)
     step_ints = ints.copy()
@@ -2042,7 +2059,7 @@ def integrate_variable(q, v, a, acc, lam, active_mask, Jinv, Ainv, jinv_template
             counters[3 if how == 1 else 4] += 1
             if project:
                 Ainv = set_inverse(Ainv, S_old, S, A_T, GA_full, True)[0]
-                Pc, split = _set_projection(Ainv, A_T, S, keep_q.size, rot)
+                Pc, split = _set_projection(Ainv, A_T, S, keep_q.size, rot, P)
             qpx, qpy = _pairs(px, py, keep_q.size, True)
             cpx, cpy = _pairs(px, py, keep_q.size, False)
         jinv_template = True
